@@ -1,0 +1,60 @@
+"""Robot layer physics: unicycle kinematics (eq. 1) + velocity-input dynamics (eq. 8), RK4.
+
+State of one robot: ``[x, y, psi, u, w]``: the point of interest h = (x, y) [m], heading
+psi [rad], linear velocity u [m/s], angular velocity w [rad/s]. Input: the velocity
+references ``v_ref = [u_ref, w_ref]`` sent to the robot's servos, held constant over a
+control period (zero-order hold). Eq. 8, ``H dv/dt + C(v) v + F(v) v + Delta = v_ref``,
+solved for dv/dt:
+
+    du/dt = (th3 w^2 - th4 u + u_ref - Delta_u) / th1
+    dw/dt = (-th5 u w - th6 w + w_ref - Delta_w) / th2
+
+Actuator limits clip the accelerations, and the velocities are kept inside their bounds
+(an acceleration pushing a velocity past its bound is zeroed, then the state is clipped).
+
+The integrator is one numba kernel looping over formations and robots: at N = 1 a numpy
+version spends ~99% of its time in ~400 small-array calls per step, at large N it spends
+it on temporaries; the kernel is ~300x faster at N = 1 and ~4x at N = 65,536
+(benchmarks/sim_throughput.py), and it is the only implementation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["coefficients", "rk4_step"]
+
+
+def coefficients(theta: np.ndarray) -> np.ndarray:
+    """Eq. 8 rearranged: (..., 6) theta to (..., 6) coefficients
+    [1/th1, th3/th1, th4/th1, 1/th2, th5/th2, th6/th2] (units 1/s, m/rad^2, 1/s, 1/s, 1/m, 1/s)."""
+    theta = np.asarray(theta, dtype=np.float64)
+    th1, th2 = theta[..., 0], theta[..., 1]
+    return np.stack([1 / th1, theta[..., 2] / th1, theta[..., 3] / th1,
+                     1 / th2, theta[..., 4] / th2, theta[..., 5] / th2], axis=-1)
+
+
+def rk4_step(
+    state: np.ndarray,
+    v_ref: np.ndarray,
+    delta: np.ndarray,
+    coef: np.ndarray,
+    a: np.ndarray,
+    dt: float,
+    substeps: int,
+    limits: np.ndarray,
+) -> None:
+    """Advance ``state`` in place by ``dt`` [s] with ``substeps`` classic RK4 steps.
+
+    Args:
+        state: (5, N, 3) float64 C-contiguous components [x, y, psi, u, w]; psi comes back
+            wrapped to [-pi, pi) (it is continuous inside the step).
+        v_ref: (N, 3, 2) references [u_ref, w_ref], held over the step.
+        delta: (N, 3, 2) additive uncertainty Delta of eq. 8.
+        coef: (N, 3, 6) from :func:`coefficients`.
+        a: (N, 3) point-of-interest offsets [m].
+        limits: (4,) [u_max, w_max, du_max, dw_max] (inf disables one).
+    """
+    from formation_env._kernels import rk4_inplace
+
+    rk4_inplace(state, v_ref, delta, coef, a, float(dt), int(substeps), limits)

@@ -1,0 +1,272 @@
+"""Formation geometry: forward/inverse kinematics of the formation and their Jacobians.
+
+Conventions (the paper, Section III-A, Fig. 2):
+
+* ``x = [x1 y1 x2 y2 x3 y3]`` are the robots' points of interest [m], shape (..., 6).
+* ``q = [xF yF psiF pF qF betaF]``: centroid [m], heading psiF [rad], distances
+  pF = |R1R2| and qF = |R1R3| [m], and the angle betaF = R2^R1R3 [rad] (eqs. 3-4).
+* psiF follows eq. 3, ``psiF = atan2(2/3 x1 - 1/3 (x2+x3), 2/3 y1 - 1/3 (y2+y3))``: the
+  direction from the centroid to R1, measured from the +y axis *clockwise* (towards +x).
+  With this convention eq. 5 inverts eqs. 3-4 exactly.
+* Vertex ordering: eq. 5 places R2 on the left and R3 on the right of the median seen
+  from R1, i.e. R1 -> R2 -> R3 is counter-clockwise. betaF in (0, pi) loses the ordering,
+  so ``inverse(forward(x)) == x`` holds for counter-clockwise ``x``
+  (:func:`orientation` > 0); a clockwise triangle comes back mirrored.
+
+All functions are batched over any leading axes. betaF is computed as
+``atan2(|d2 x d3|, d2 . d3)``, which equals eq. 4's arccos but stays accurate near 0 and
+pi, where arccos loses precision and its argument can leave [-1, 1] by round-off.
+
+Degenerate formations (coincident or collinear robots, or a desired shape that is not a
+triangle) raise :class:`DegenerateFormationError` when ``check=True`` (default); with
+``check=False`` the functions return finite values (denominators clamped) and the caller
+uses :func:`degenerate_mask` to flag the bad entries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formation_env.errors import DegenerateFormationError
+from formation_env.validation import as_finite_array, check_trailing_shape
+
+__all__ = [
+    "MIN_DISTANCE",
+    "MIN_SIN_BETA",
+    "degenerate_mask",
+    "forward",
+    "infeasible_shape_mask",
+    "inverse",
+    "inverse_jacobian",
+    "jacobian",
+    "orientation",
+    "wrap_angle",
+]
+
+#: Two robots closer than this [m] count as coincident.
+MIN_DISTANCE = 1e-6
+#: |sin(betaF)| below this counts as collinear (J^-1 and the shape angle are singular there).
+MIN_SIN_BETA = 1e-6
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap an angle [rad] into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _positions(x: object) -> np.ndarray:
+    arr = as_finite_array(x, "x (robot positions)")
+    check_trailing_shape(arr, (6,), "x (robot positions)")
+    return arr
+
+
+def _pose_shape(q: object) -> np.ndarray:
+    arr = as_finite_array(q, "q (formation pose and shape)")
+    check_trailing_shape(arr, (6,), "q (formation pose and shape)")
+    return arr
+
+
+def _sides(x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """d2 = h2 - h1, d3 = h3 - h1 and their cross and dot products."""
+    d2x, d2y = x[..., 2] - x[..., 0], x[..., 3] - x[..., 1]
+    d3x, d3y = x[..., 4] - x[..., 0], x[..., 5] - x[..., 1]
+    cross = d2x * d3y - d2y * d3x
+    dot = d2x * d3x + d2y * d3y
+    return d2x, d2y, d3x, d3y, cross, dot
+
+
+def orientation(x: object) -> np.ndarray:
+    """Sign of the triangle R1 R2 R3: +1 counter-clockwise (the paper's ordering), -1, or 0."""
+    *_, cross, _ = _sides(_positions(x))
+    return np.sign(cross)
+
+
+def degenerate_mask(x: object) -> np.ndarray:
+    """True where robots are coincident (< MIN_DISTANCE) or collinear (|sin beta| < MIN_SIN_BETA).
+
+    Args:
+        x: (..., 6) robot positions [m].
+    Returns:
+        (...,) bool.
+    """
+    x = _positions(x)
+    d2x, d2y, d3x, d3y, cross, _ = _sides(x)
+    p = np.hypot(d2x, d2y)
+    q = np.hypot(d3x, d3y)
+    r = np.hypot(x[..., 4] - x[..., 2], x[..., 5] - x[..., 3])
+    close = (p < MIN_DISTANCE) | (q < MIN_DISTANCE) | (r < MIN_DISTANCE)
+    return close | (np.abs(cross) < MIN_SIN_BETA * np.maximum(p * q, MIN_DISTANCE**2))
+
+
+def infeasible_shape_mask(q: object) -> np.ndarray:
+    """True where a shape [pF, qF, betaF] is not a proper triangle (p, q > 0, 0 < beta < pi)."""
+    q = _pose_shape(q)
+    p, qq, beta = q[..., 3], q[..., 4], q[..., 5]
+    return (
+        (p < MIN_DISTANCE)
+        | (qq < MIN_DISTANCE)
+        | (beta <= 0)
+        | (beta >= np.pi)
+        | (np.sin(beta) < MIN_SIN_BETA)
+    )
+
+
+def _raise_if(mask: np.ndarray, what: str) -> None:
+    if np.any(mask):
+        idx = np.argwhere(np.atleast_1d(mask))[0]
+        raise DegenerateFormationError(
+            f"{what} at batch index {tuple(int(i) for i in idx)} ({int(np.sum(mask))} entries); "
+            "pass check=False to get clamped values and use degenerate_mask()"
+        )
+
+
+def forward(x: object, *, check: bool = True) -> np.ndarray:
+    """Forward formation kinematics K: robot positions to pose and shape (eqs. 3-4).
+
+    Args:
+        x: (..., 6) robot positions [m].
+        check: raise DegenerateFormationError for coincident or collinear robots.
+    Returns:
+        q: (..., 6) = [xF, yF (m), psiF (rad, in [-pi, pi)), pF, qF (m), betaF (rad, [0, pi])].
+    """
+    x = _positions(x)
+    if check:
+        _raise_if(degenerate_mask(x), "coincident or collinear robots")
+    d2x, d2y, d3x, d3y, cross, dot = _sides(x)
+    out = np.empty_like(x)
+    out[..., 0] = (x[..., 0] + x[..., 2] + x[..., 4]) / 3.0
+    out[..., 1] = (x[..., 1] + x[..., 3] + x[..., 5]) / 3.0
+    # eq. 3: (2/3 x1 - 1/3 (x2 + x3)) = -(d2 + d3)/3 in x; same in y.
+    out[..., 2] = np.arctan2(-(d2x + d3x), -(d2y + d3y))
+    out[..., 3] = np.hypot(d2x, d2y)
+    out[..., 4] = np.hypot(d3x, d3y)
+    out[..., 5] = np.arctan2(np.abs(cross), dot)  # eq. 4's arccos, robust form
+    return out
+
+
+def jacobian(x: object, *, check: bool = True) -> np.ndarray:
+    """Analytic J(x) = dq/dx of :func:`forward` (Section III-A).
+
+    Args:
+        x: (..., 6) robot positions [m].
+        check: raise DegenerateFormationError where J is singular or undefined.
+    Returns:
+        (..., 6, 6); row order q = [xF yF psiF pF qF betaF], columns x = [x1 y1 x2 y2 x3 y3].
+    """
+    x = _positions(x)
+    if check:
+        _raise_if(degenerate_mask(x), "coincident or collinear robots")
+    d2x, d2y, d3x, d3y, cross, dot = _sides(x)
+    tiny = MIN_DISTANCE**2
+    J = np.zeros(x.shape + (6,))
+    J[..., 0, 0::2] = 1.0 / 3.0
+    J[..., 1, 1::2] = 1.0 / 3.0
+    # psiF = atan2(X, Y), X = -(d2x + d3x)/3, Y = -(d2y + d3y)/3.
+    X, Y = -(d2x + d3x) / 3.0, -(d2y + d3y) / 3.0
+    n2 = np.maximum(X**2 + Y**2, tiny)
+    weights = (2.0 / 3.0, -1.0 / 3.0, -1.0 / 3.0)  # dX/dx_i, dY/dy_i
+    for i, w in enumerate(weights):
+        J[..., 2, 2 * i] = Y * w / n2
+        J[..., 2, 2 * i + 1] = -X * w / n2
+    p = np.maximum(np.hypot(d2x, d2y), MIN_DISTANCE)
+    qq = np.maximum(np.hypot(d3x, d3y), MIN_DISTANCE)
+    # pF = |h1 - h2|, qF = |h1 - h3|
+    J[..., 3, 0], J[..., 3, 1] = -d2x / p, -d2y / p
+    J[..., 3, 2], J[..., 3, 3] = d2x / p, d2y / p
+    J[..., 4, 0], J[..., 4, 1] = -d3x / qq, -d3y / qq
+    J[..., 4, 4], J[..., 4, 5] = d3x / qq, d3y / qq
+    # betaF = atan2(|s|, c): d beta = (c d|s| - |s| dc) / (p^2 q^2)
+    sg = np.where(cross >= 0, 1.0, -1.0)
+    abs_s = np.abs(cross)
+    den = p**2 * qq**2
+    db_d2x = (dot * sg * d3y - abs_s * d3x) / den
+    db_d2y = (-dot * sg * d3x - abs_s * d3y) / den
+    db_d3x = (-dot * sg * d2y - abs_s * d2x) / den
+    db_d3y = (dot * sg * d2x - abs_s * d2y) / den
+    J[..., 5, 2], J[..., 5, 3] = db_d2x, db_d2y
+    J[..., 5, 4], J[..., 5, 5] = db_d3x, db_d3y
+    J[..., 5, 0] = -(db_d2x + db_d3x)
+    J[..., 5, 1] = -(db_d2y + db_d3y)
+    return J
+
+
+def _local_shape(q: np.ndarray) -> dict[str, np.ndarray]:
+    """Median length m = 2 hF, alpha and their partials w.r.t. (pF, qF, betaF) (eq. 5)."""
+    p, qq, beta = q[..., 3], q[..., 4], q[..., 5]
+    cb, sb = np.cos(beta), np.sin(beta)
+    A, B = p + qq * cb, qq * sb  # d2 + d3 in a frame with d2 along its first axis
+    m = np.maximum(np.hypot(A, B), MIN_DISTANCE)  # = 2 hF
+    alpha = np.arctan2(B, A)  # angle R2^R1M, equals eq. 5's arccos form
+    dA = np.stack([np.ones_like(p), cb, -qq * sb], axis=-1)  # d/d(p, q, beta)
+    dB = np.stack([np.zeros_like(p), sb, qq * cb], axis=-1)
+    dm = (A[..., None] * dA + B[..., None] * dB) / m[..., None]
+    dalpha = (A[..., None] * dB - B[..., None] * dA) / (m**2)[..., None]
+    return {"p": p, "q": qq, "beta": beta, "m": m, "alpha": alpha, "dm": dm, "dalpha": dalpha}
+
+
+def _local_points(s: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Robot offsets from the centroid at psiF = 0, as (..., 3) x-parts and y-parts."""
+    p, qq, beta, m, alpha = s["p"], s["q"], s["beta"], s["m"], s["alpha"]
+    y1 = m / 3.0  # 2/3 hF
+    lx = np.stack([np.zeros_like(p), -p * np.sin(alpha), qq * np.sin(beta - alpha)], axis=-1)
+    ly = np.stack([y1, y1 - p * np.cos(alpha), y1 - qq * np.cos(beta - alpha)], axis=-1)
+    return lx, ly
+
+
+def inverse(q: object, *, check: bool = True) -> np.ndarray:
+    """Inverse formation kinematics K^-1 (eq. 5): pose and shape to robot positions.
+
+    Args:
+        q: (..., 6) [xF, yF (m), psiF (rad), pF, qF (m), betaF (rad)].
+        check: raise DegenerateFormationError unless pF, qF > 0 and 0 < betaF < pi.
+    Returns:
+        x: (..., 6) robot positions [m], R1 -> R2 -> R3 counter-clockwise.
+    """
+    q = _pose_shape(q)
+    if check:
+        _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
+    lx, ly = _local_points(_local_shape(q))
+    c, s = np.cos(q[..., 2])[..., None], np.sin(q[..., 2])[..., None]
+    out = np.empty_like(q)
+    out[..., 0::2] = q[..., 0:1] + lx * c + ly * s  # clockwise rotation by psiF
+    out[..., 1::2] = q[..., 1:2] - lx * s + ly * c
+    return out
+
+
+def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
+    """Analytic J^-1(q) = dx/dq of :func:`inverse` (Section III-A).
+
+    Args:
+        q: (..., 6) formation pose and shape.
+        check: raise DegenerateFormationError for infeasible shapes.
+    Returns:
+        (..., 6, 6); rows x = [x1 y1 x2 y2 x3 y3], columns q = [xF yF psiF pF qF betaF].
+    """
+    q = _pose_shape(q)
+    if check:
+        _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
+    s = _local_shape(q)
+    lx, ly = _local_points(s)
+    p, qq, beta, alpha = s["p"], s["q"], s["beta"], s["alpha"]
+    dm, da = s["dm"], s["dalpha"]  # (..., 3) partials w.r.t. (p, q, beta)
+    zero = np.zeros_like(dm)
+    dy1 = dm / 3.0
+    e_p = np.stack([np.ones_like(p), np.zeros_like(p), np.zeros_like(p)], axis=-1)
+    e_q, e_b = np.roll(e_p, 1, axis=-1), np.roll(e_p, 2, axis=-1)
+    sa, ca = np.sin(alpha)[..., None], np.cos(alpha)[..., None]
+    sba, cba = np.sin(beta - alpha)[..., None], np.cos(beta - alpha)[..., None]
+    p_, q_ = p[..., None], qq[..., None]
+    # partials of the local offsets w.r.t. (p, q, beta): shape (..., 3 robots, 3 params)
+    dlx = np.stack([zero, -e_p * sa - p_ * ca * da, e_q * sba + q_ * cba * (e_b - da)], axis=-2)
+    dly = np.stack(
+        [dy1, dy1 - e_p * ca + p_ * sa * da, dy1 - e_q * cba + q_ * sba * (e_b - da)], axis=-2
+    )
+    c, sn = np.cos(q[..., 2])[..., None], np.sin(q[..., 2])[..., None]
+    Ji = np.zeros(q.shape + (6,))
+    Ji[..., 0::2, 0] = 1.0
+    Ji[..., 1::2, 1] = 1.0
+    Ji[..., 0::2, 2] = -lx * sn + ly * c
+    Ji[..., 1::2, 2] = -lx * c - ly * sn
+    Ji[..., 0::2, 3:6] = dlx * c[..., None] + dly * sn[..., None]
+    Ji[..., 1::2, 3:6] = -dlx * sn[..., None] + dly * c[..., None]
+    return Ji

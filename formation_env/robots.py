@@ -1,0 +1,172 @@
+"""Robot layer parameters: identified dynamic-model presets and actuator limits.
+
+The velocity-input dynamic model (paper eq. 8, Martins' form) is
+
+    du/dt = (th3/th1) w^2 - (th4/th1) u + u_ref/th1
+    dw/dt = -(th5/th2) u w - (th6/th2) w + w_ref/th2
+
+with units th1 [s], th2 [s], th3 [s m / rad^2], th4 [-], th5 [s / m], th6 [-].
+The presets below are the published identified sets as shipped in F. N. Martins'
+MathWorks File Exchange package 44850 ("velocity-based dynamic model and adaptive
+controller for differential steered mobile robot"), which cites Martins et al.,
+Control Engineering Practice 16 (2008) 1354-1363; Martins' 2009 PhD thesis (UFES);
+De La Cruz & Carelli, Robotica 2008; Laut 2011; Shojaei et al. 2011.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from formation_env.errors import ConfigError
+from formation_env.validation import as_finite_array
+
+__all__ = [
+    "PRESETS",
+    "PRESET_SOURCES",
+    "ActuatorLimits",
+    "RobotParams",
+    "preset_theta",
+]
+
+_MARTINS = "Martins, File Exchange 44850 (Martins et al. CEP 2008; Martins PhD 2009)"
+
+#: Identified theta = [th1..th6] per named robot.
+PRESETS: MappingProxyType[str, tuple[float, ...]] = MappingProxyType(
+    {
+        "pioneer3dx_laser": (0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768),
+        "pioneer3dx": (0.5338, 0.2168, -0.0134, 0.9560, -0.0843, 1.0590),
+        "pioneer3dx_laut": (0.2183, 0.1918, -0.0050, 0.9993, -0.0279, 1.0142),
+        "pioneer2": (0.1992, 0.13736, 0.001954, 0.9907, 0.01554, 0.9866),
+        "pioneer2_computer": (0.3037, 0.2768, -0.0004018, 0.9835, 0.003818, 1.0725),
+        "wheelchair_55kg": (0.3759, 0.0188, 0.0128, 1.0027, -0.0015, 0.9808),
+        "wheelchair_125kg": (0.4263, 0.0289, 0.0058, 0.9883, 0.0134, 0.9931),
+        "khepera3": (0.0228, 0.0568, -0.0001, 1.0030, 0.0732, 0.9981),
+        "robulab10": (6.06, 0.284, 0.54, 6.48, 1.26, 1.8),
+    }
+)
+
+#: Where each preset comes from.
+PRESET_SOURCES: MappingProxyType[str, str] = MappingProxyType(
+    {
+        "pioneer3dx_laser": f"Pioneer 3-DX with SICK laser, package default; {_MARTINS}",
+        "pioneer3dx": f"Pioneer 3-DX without laser; {_MARTINS}",
+        "pioneer3dx_laut": "Pioneer 3-DX; Laut 2011, via File Exchange 44850",
+        "pioneer2": f"Pioneer 2 without on-board computer; {_MARTINS}",
+        "pioneer2_computer": f"Pioneer 2 with on-board computer; {_MARTINS}",
+        "wheelchair_55kg": "Robotic wheelchair + 55 kg person; De La Cruz & Carelli 2008",
+        "wheelchair_125kg": "Robotic wheelchair + 125 kg person; De La Cruz & Carelli 2008",
+        "khepera3": "Khepera III; Laut 2011, via File Exchange 44850",
+        "robulab10": "RobuLAB-10; Shojaei et al. 2011, via File Exchange 44850",
+    }
+)
+
+
+def preset_theta(name: str) -> np.ndarray:
+    """Return the identified theta (6,) of a named preset (see :data:`PRESETS`)."""
+    try:
+        return np.array(PRESETS[name], dtype=np.float64)
+    except KeyError:
+        raise ConfigError(
+            f"unknown robot preset {name!r}; known presets: {', '.join(sorted(PRESETS))}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Saturations of the robot layer (defaults: the Pioneer plant block of package 44850).
+
+    Attributes:
+        u_max: |u| limit [m/s].
+        w_max: |w| limit [rad/s].
+        du_max: |du/dt| limit [m/s^2].
+        dw_max: |dw/dt| limit [rad/s^2].
+    Any limit may be ``inf`` to switch it off.
+    """
+
+    u_max: float = 0.75
+    w_max: float = 1.745
+    du_max: float = 0.3
+    dw_max: float = 1.745
+
+    def __post_init__(self) -> None:
+        for name in ("u_max", "w_max", "du_max", "dw_max"):
+            value = getattr(self, name)
+            if not (value > 0):  # also rejects NaN
+                raise ConfigError(f"ActuatorLimits.{name} must be > 0, got {value!r}")
+
+    @classmethod
+    def none(cls) -> ActuatorLimits:
+        """No saturation at all (the ideal model of eq. 8)."""
+        inf = float("inf")
+        return cls(inf, inf, inf, inf)
+
+    def velocity_array(self) -> np.ndarray:
+        """[u_max, w_max] as a (2,) array."""
+        return np.array([self.u_max, self.w_max])
+
+    def acceleration_array(self) -> np.ndarray:
+        """[du_max, dw_max] as a (2,) array."""
+        return np.array([self.du_max, self.dw_max])
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of the three robots of one formation (heterogeneous allowed).
+
+    Attributes:
+        theta: (3, 6) identified parameters of eq. 8, one row per robot (units above).
+        a: (3,) distance from the point of interest to the wheel-axle centre [m], > 0 (eq. 1).
+        limits: actuator saturations shared by the three robots.
+    """
+
+    theta: np.ndarray = field(default_factory=lambda: np.tile(preset_theta("pioneer3dx_laser"), (3, 1)))
+    a: np.ndarray = field(default_factory=lambda: np.full(3, 0.2))
+    limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+
+    def __post_init__(self) -> None:
+        theta = as_finite_array(self.theta, "theta")
+        if theta.shape == (6,):
+            theta = np.tile(theta, (3, 1))
+        if theta.shape != (3, 6):
+            raise ConfigError(f"theta must have shape (6,) or (3, 6), got {theta.shape}")
+        validate_theta(theta)
+        a = as_finite_array(self.a, "a")
+        a = np.broadcast_to(a, (3,)).copy() if a.shape in ((), (1,)) else a
+        if a.shape != (3,):
+            raise ConfigError(f"a must be a scalar or have shape (3,), got {a.shape}")
+        if np.any(a <= 0):
+            raise ConfigError(f"a (point-of-interest offset) must be > 0 for every robot, got {a}")
+        theta.setflags(write=False)
+        a.setflags(write=False)
+        object.__setattr__(self, "theta", theta)
+        object.__setattr__(self, "a", a)
+
+    @classmethod
+    def from_presets(
+        cls,
+        names: str | tuple[str, str, str] = "pioneer3dx_laser",
+        a: float | tuple[float, float, float] = 0.2,
+        limits: ActuatorLimits | None = None,
+    ) -> RobotParams:
+        """Build from one preset name (all robots alike) or three (heterogeneous formation)."""
+        names = (names,) * 3 if isinstance(names, str) else tuple(names)
+        if len(names) != 3:
+            raise ConfigError(f"need one or three preset names, got {len(names)}")
+        theta = np.stack([preset_theta(n) for n in names])
+        return cls(theta=theta, a=np.asarray(a, dtype=float), limits=limits or ActuatorLimits())
+
+
+def validate_theta(theta: np.ndarray) -> None:
+    """Raise ConfigError unless th1 > 0 and th2 > 0 (H positive definite, eq. 8 property 1).
+
+    Args:
+        theta: (..., 6) parameter array.
+    """
+    if np.any(theta[..., 0] <= 0) or np.any(theta[..., 1] <= 0):
+        raise ConfigError(
+            "theta1 and theta2 (inertia terms of H, eq. 8) must be > 0; got "
+            f"theta1 min {np.min(theta[..., 0])!r}, theta2 min {np.min(theta[..., 1])!r}"
+        )

@@ -1,0 +1,330 @@
+"""Batched robot-layer simulator: N formations x 3 robots, RK4 under a zero-order hold.
+
+One env-step advances every robot of every formation by one control period ``dt``
+(default Ts = 0.1 s, the Pioneer's 100 ms cycle). N = 1 runs the same code as N = 65,536.
+
+Randomness is counter-based (:mod:`formation_env.rng`): formation k of a batch seeded
+``s`` owns seed ``s + k``, and each of its episodes draws from (seed, episode, step), so
+results are bit-identical for any batch size and any order of partial resets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_env.dynamics import coefficients, rk4_step
+from formation_env.errors import ConfigError, InputError
+from formation_env.geometry import wrap_angle
+from formation_env.rng import STREAM_NOISE, STREAM_OFFSET, STREAM_RESET, entropy_seed, normal, uniform
+from formation_env.robots import RobotParams, validate_theta
+from formation_env.validation import as_finite_array
+
+__all__ = ["PAYLOAD_THETA_INDICES", "BatchSimulator", "Randomization"]
+
+#: Parameters a payload scales: th1, th2 (mass and inertia), th3 and th5 (proportional to
+#: the mass in Martins' derivation of eq. 8); th4, th6 are motor terms and stay put.
+PAYLOAD_THETA_INDICES = (0, 1, 2, 4)
+
+# Layout of the reset draw: 18 theta factors, payload (happens, time, scale), 9 offsets.
+_LANES_THETA = slice(0, 18)
+_LANE_PAYLOAD = 18
+_LANES_UNIFORM = 21
+_LANES_OFFSET = 9
+
+
+def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
+    out = tuple(float(v) for v in value)
+    if len(out) != n or not all(np.isfinite(out)) or min(out) < 0:
+        raise ConfigError(f"Randomization.{name} needs {n} finite values >= 0, got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode domain randomisation of the robot layer (all off by default).
+
+    Attributes:
+        theta_scale: each th_j of each robot is multiplied by U(1 - s, 1 + s) (s in [0, 1)).
+        payload_prob: probability that a payload event happens in an episode.
+        payload_time: (lo, hi) [s]: the event time is U(lo, hi).
+        payload_scale: (lo, hi): the factor applied to th1, th2, th3, th5 at the event.
+        pose_noise: std of the measured (x [m], y [m], psi [rad]) noise, Gaussian.
+        vel_noise: std of the measured (u [m/s], w [rad/s]) noise, Gaussian.
+        init_offset: std of the initial (x [m], y [m], psi [rad]) offsets, Gaussian.
+    """
+
+    theta_scale: float = 0.0
+    payload_prob: float = 0.0
+    payload_time: tuple[float, float] = (20.0, 40.0)
+    payload_scale: tuple[float, float] = (1.3, 1.6)
+    pose_noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vel_noise: tuple[float, float] = (0.0, 0.0)
+    init_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.theta_scale < 1.0:
+            raise ConfigError(f"Randomization.theta_scale must be in [0, 1), got {self.theta_scale}")
+        if not 0.0 <= self.payload_prob <= 1.0:
+            raise ConfigError(f"Randomization.payload_prob must be in [0, 1], got {self.payload_prob}")
+        for name, n in (("payload_time", 2), ("payload_scale", 2), ("pose_noise", 3),
+                        ("vel_noise", 2), ("init_offset", 3)):
+            object.__setattr__(self, name, _pair(getattr(self, name), name, n))
+        for name in ("payload_time", "payload_scale"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigError(f"Randomization.{name} needs lo <= hi, got {(lo, hi)}")
+        if self.payload_scale[0] <= 0:
+            raise ConfigError("Randomization.payload_scale must be > 0")
+
+    @property
+    def has_noise(self) -> bool:
+        return any(self.pose_noise) or any(self.vel_noise)
+
+
+@dataclass
+class _Episode:
+    """Per-formation bookkeeping (arrays of shape (N,) unless noted)."""
+
+    seed: np.ndarray  # uint64 formation seed
+    episode: np.ndarray  # uint64 episode counter
+    step: np.ndarray  # int64 steps since reset
+    theta: np.ndarray  # (N, 3, 6) current true theta
+    payload_at: np.ndarray  # step index of the payload event (-1: none)
+    payload_factor: np.ndarray  # factor applied at the event
+    delta: np.ndarray  # (N, 3, 2) additive uncertainty Delta of eq. 8
+
+
+class BatchSimulator:
+    """N formations of three unicycles with the velocity-input dynamics of eq. 8.
+
+    Args:
+        num_formations: N >= 1.
+        robot: nominal physical parameters (theta per robot, a, actuator limits).
+        dt: control period Ts [s] (zero-order hold of v_ref).
+        substeps: RK4 substeps per control period.
+        randomization: per-episode domain randomisation.
+
+    State layout (components, each (N, 3)): x, y [m] of the point of interest, psi [rad]
+    (wrapped to [-pi, pi)), u [m/s], w [rad/s].
+    """
+
+    def __init__(
+        self,
+        num_formations: int,
+        robot: RobotParams | None = None,
+        dt: float = 0.1,
+        substeps: int = 4,
+        randomization: Randomization | None = None,
+    ) -> None:
+        if not isinstance(num_formations, (int, np.integer)) or num_formations < 1:
+            raise ConfigError(f"num_formations must be an int >= 1, got {num_formations!r}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise ConfigError(f"dt must be > 0 [s], got {dt!r}")
+        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ConfigError(f"substeps must be an int >= 1, got {substeps!r}")
+        self.num_formations = int(num_formations)
+        self.robot = robot or RobotParams()
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.randomization = randomization or Randomization()
+        lim = self.robot.limits
+        self._limits = np.array([lim.u_max, lim.w_max, lim.du_max, lim.dw_max])
+        n = self.num_formations
+        self._state = np.zeros((5, n, 3))
+        self._a = np.ascontiguousarray(np.broadcast_to(self.robot.a, (n, 3)))
+        self._ep = _Episode(
+            seed=np.zeros(n, np.uint64),
+            episode=np.zeros(n, np.uint64),
+            step=np.zeros(n, np.int64),
+            theta=np.broadcast_to(self.robot.theta, (n, 3, 6)).copy(),
+            payload_at=np.full(n, -1, np.int64),
+            payload_factor=np.ones(n),
+            delta=np.zeros((n, 3, 2)),
+        )
+        self._coef = coefficients(self._ep.theta)
+        self._reset_done = False
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def t(self) -> np.ndarray:
+        """(N,) time since each formation's reset [s] (steps * dt, so it never drifts)."""
+        return self._ep.step * self.dt
+
+    @property
+    def step_count(self) -> np.ndarray:
+        """(N,) control periods since each formation's reset."""
+        return self._ep.step.copy()
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(N, 3, 3) true [x, y, psi] of each robot's point of interest [m, m, rad]."""
+        return np.moveaxis(self._state[0:3], 0, -1).copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(N, 3, 2) true [u, w] of each robot [m/s, rad/s]."""
+        return np.moveaxis(self._state[3:5], 0, -1).copy()
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 6) x = [x1 y1 x2 y2 x3 y3] as used by :mod:`formation_env.geometry` [m]."""
+        return np.stack([self._state[0], self._state[1]], axis=-1).reshape(self.num_formations, 6)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(N, 3, 6) the true current dynamic parameters (after randomisation and events)."""
+        return self._ep.theta.copy()
+
+    @property
+    def seeds(self) -> np.ndarray:
+        """(N,) the formations' seeds (uint64)."""
+        return self._ep.seed.copy()
+
+    @property
+    def episodes(self) -> np.ndarray:
+        """(N,) how many times each formation was reset, minus one."""
+        return self._ep.episode.copy()
+
+    # ------------------------------------------------------------------ reset
+    def _indices(self, indices: Sequence[int] | np.ndarray | None) -> np.ndarray:
+        if indices is None:
+            return np.arange(self.num_formations)
+        idx = np.asarray(indices)
+        if idx.dtype == bool:
+            if idx.shape != (self.num_formations,):
+                raise InputError(f"boolean indices must have shape ({self.num_formations},)")
+            return np.flatnonzero(idx)
+        idx = idx.astype(np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_formations):
+            raise InputError(f"indices must lie in [0, {self.num_formations}), got {idx}")
+        return idx
+
+    def reset(
+        self,
+        initial_pose: np.ndarray,
+        seed: int | Sequence[int] | np.ndarray | None = None,
+        indices: Sequence[int] | np.ndarray | None = None,
+        initial_velocity: np.ndarray | None = None,
+        theta: np.ndarray | None = None,
+        delta: np.ndarray | None = None,
+    ) -> None:
+        """Start new episodes for some (default: all) formations.
+
+        Args:
+            initial_pose: (3, 3) or (len(indices), 3, 3) nominal [x, y, psi] per robot,
+                before the randomised offsets.
+            seed: int s (formation k gets s + k, k its index in the batch), one seed per
+                reset formation, or None. A formation reset without a seed continues its
+                own stream (next episode). Before the first seeded reset, None draws
+                entropy.
+            indices: formations to reset (ints or a bool mask); default all.
+            initial_velocity: (3, 2) or (len(indices), 3, 2) [u, w]; default 0.
+            theta: nominal (3, 6) or (len(indices), 3, 6) parameters; default robot.theta.
+            delta: additive uncertainty Delta of eq. 8, (3, 2) or (len, 3, 2); default 0.
+        """
+        idx = self._indices(indices)
+        m = idx.size
+        if m == 0:
+            return
+        ep = self._ep
+        if seed is not None:
+            seeds = np.asarray(seed)
+            if seeds.ndim == 0:
+                seeds = int(seeds) + idx
+            if seeds.shape != (m,) or np.any(seeds < 0):
+                raise InputError(f"seed must be an int >= 0 or {m} ints >= 0, got shape {seeds.shape}")
+            ep.seed[idx] = seeds.astype(np.uint64)
+            ep.episode[idx] = 0
+        elif not self._reset_done:
+            ep.seed[idx] = (entropy_seed() + idx).astype(np.uint64)
+            ep.episode[idx] = 0
+        else:
+            ep.episode[idx] += np.uint64(1)
+        self._reset_done = True
+
+        pose = self._per_formation(initial_pose, (3, 3), m, "initial_pose")
+        vel = (np.zeros((m, 3, 2)) if initial_velocity is None
+               else self._per_formation(initial_velocity, (3, 2), m, "initial_velocity"))
+        nominal = (np.broadcast_to(self.robot.theta, (m, 3, 6)) if theta is None
+                   else self._per_formation(theta, (3, 6), m, "theta"))
+        validate_theta(nominal)
+        ep.delta[idx] = 0.0 if delta is None else self._per_formation(delta, (3, 2), m, "delta")
+
+        r = self.randomization
+        uni = uniform(ep.seed[idx], ep.episode[idx], 0, STREAM_RESET, _LANES_UNIFORM)
+        factors = 1.0 + r.theta_scale * (2.0 * uni[:, _LANES_THETA] - 1.0)
+        ep.theta[idx] = nominal * factors.reshape(m, 3, 6)
+        happens = uni[:, _LANE_PAYLOAD] < r.payload_prob
+        t_event = r.payload_time[0] + (r.payload_time[1] - r.payload_time[0]) * uni[:, 19]
+        ep.payload_at[idx] = np.where(happens, np.ceil(t_event / self.dt - 1e-9), -1).astype(np.int64)
+        ep.payload_factor[idx] = r.payload_scale[0] + (r.payload_scale[1] - r.payload_scale[0]) * uni[:, 20]
+        offsets = normal(ep.seed[idx], ep.episode[idx], 0, STREAM_OFFSET, _LANES_OFFSET)
+        pose = pose + offsets.reshape(m, 3, 3) * np.asarray(r.init_offset)
+
+        ep.step[idx] = 0
+        s = self._state
+        s[0][idx], s[1][idx] = pose[..., 0], pose[..., 1]
+        s[2][idx] = wrap_angle(pose[..., 2])
+        s[3][idx], s[4][idx] = vel[..., 0], vel[..., 1]
+        self._refresh_coefficients()
+
+    @staticmethod
+    def _per_formation(value: np.ndarray, shape: tuple[int, ...], m: int, name: str) -> np.ndarray:
+        arr = as_finite_array(value, name)
+        if arr.shape == shape:
+            return np.broadcast_to(arr, (m, *shape))
+        if arr.shape != (m, *shape):
+            raise InputError(f"{name} must have shape {shape} or {(m, *shape)}, got {arr.shape}")
+        return arr
+
+    def _refresh_coefficients(self) -> None:
+        self._coef = coefficients(self._ep.theta)
+
+    # ------------------------------------------------------------------ step
+    def step(self, v_ref: np.ndarray, delta: np.ndarray | None = None) -> None:
+        """Advance every formation by one control period.
+
+        Args:
+            v_ref: (N, 3, 2) velocity references [u_ref (m/s), w_ref (rad/s)], held
+                constant over the period (zero-order hold).
+            delta: optional (N, 3, 2) extra uncertainty Delta of eq. 8 for this period,
+                added to the per-episode one.
+        """
+        if not self._reset_done:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_formations
+        v_ref = np.asarray(v_ref, dtype=np.float64)
+        if v_ref.shape != (n, 3, 2):
+            raise InputError(f"v_ref must have shape ({n}, 3, 2), got {v_ref.shape}")
+        if not np.isfinite(v_ref).all():
+            raise InputError("v_ref contains NaN or inf")
+        ep = self._ep
+        events = ep.step == ep.payload_at
+        if events.any():
+            sel = np.flatnonzero(events)
+            ep.theta[np.ix_(sel, range(3), PAYLOAD_THETA_INDICES)] *= ep.payload_factor[sel, None, None]
+            self._refresh_coefficients()
+        total = ep.delta if delta is None else ep.delta + as_finite_array(delta, "delta")
+        rk4_step(self._state, v_ref, total, self._coef, self._a, self.dt, self.substeps,
+                 self._limits)
+        ep.step += 1
+
+    # ------------------------------------------------------------------ sensors
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (pose (N, 3, 3), velocity (N, 3, 2)): the true state plus sensor noise.
+
+        The noise of a formation depends only on its (seed, episode, step), so calling
+        measure() twice in one step returns the same numbers.
+        """
+        pose, vel = self.pose, self.velocity
+        r = self.randomization
+        if r.has_noise:
+            ep = self._ep
+            z = normal(ep.seed, ep.episode, ep.step, STREAM_NOISE, 15).reshape(-1, 3, 5)
+            pose = pose + z[..., :3] * np.asarray(r.pose_noise)
+            pose[..., 2] = wrap_angle(pose[..., 2])
+            vel = vel + z[..., 3:] * np.asarray(r.vel_noise)
+        return pose, vel

@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Set up (first run only) and run the main job with its embedded default configuration.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+. scripts/bootstrap.sh
+python benchmarks/sim_throughput.py "$@"
