@@ -312,6 +312,12 @@ class BatchSimulator:
                  self._limits)
         ep.step += 1
 
+    @property
+    def diverged(self) -> np.ndarray:
+        """(N,) True where a formation's state is no longer finite (an unstable closed loop
+        without actuator limits can overflow); such a formation must be reset."""
+        return ~np.isfinite(self._state).all(axis=(0, 2))
+
     # ------------------------------------------------------------------ sensors
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured (pose (N, 3, 3), velocity (N, 3, 2)): the true state plus sensor noise.

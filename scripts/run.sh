@@ -3,4 +3,4 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 . scripts/bootstrap.sh
-python benchmarks/sim_throughput.py "$@"
+formation-env reproduce --json out/reproduce/table1.json --out out/reproduce "$@"

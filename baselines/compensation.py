@@ -1,0 +1,236 @@
+"""Dynamic compensation layer (paper Section IV): none, fixed (eq. 9), adaptive (eqs. 9-10).
+
+Every compensator maps, per robot, the control layer's desired velocities v_d = [u_d, w_d],
+their time derivative v_d_dot and the measured velocities v = [u, w] (all (N, 3, 2)) to the
+references v_ref sent to the robots. Eq. 9 is linear in theta:
+
+    v_ref = H^(v_d_dot + T(v_err)) + C^ v_d + F^ v_d = G theta^,
+    G = [[s1, 0, -w_d w,          u_d, 0,     0  ],
+         [0,  s2, u_d w - u w_d,  0,   u w_d, w_d]],
+    s1 = u_d_dot + l_u tanh(k_u/l_u u_err),  s2 = w_d_dot + l_w tanh(k_w/l_w w_err),
+
+and eq. 10 updates theta^ with  theta^_dot = gamma G^T v_err - gamma Gamma theta^.
+
+Discretisation of eq. 10 (one update per control period Ts):
+
+    theta^+ = (theta^ + Ts gamma G^T v_err / n) / (1 + Ts gamma Gamma),
+    n = 1 + Ts sum_j gamma_j ||G[:, j]||^2,
+
+then th1, th2, th4, th6 are projected onto [floor, inf) so that H^ and F^ stay positive
+definite (properties 1 and 3 of eq. 8), and all of theta^ onto a box around the initial
+estimates (see AdaptiveCompensation). Why: a forward-Euler step of eq. 10 is a gradient
+step whose loop gain is ~ Ts gamma ||G||^2; a desired-shape step makes G large and that
+gain above 2, and the estimates then diverge (seen here without the normalisation n). With
+n the step is bounded whatever G is, and it equals eq. 10 when Ts gamma ||G||^2 << 1 (the
+smooth parts of a run). The leakage is taken implicitly, so it cannot overshoot either.
+The update uses the same G as the command it follows (computed before the update).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_env.errors import ConfigError, InputError
+from formation_env.robots import validate_theta
+
+__all__ = [
+    "AdaptiveCompensation",
+    "Compensator",
+    "CompensatorGains",
+    "FixedCompensation",
+    "NoCompensation",
+    "regressor",
+]
+
+#: Floors of the projection on theta^ [th1 s, th2 s, -, th4, -, th6]; -inf: unconstrained.
+THETA_FLOOR = (1e-3, 1e-3, -np.inf, 1e-2, -np.inf, 1e-2)
+
+
+@dataclass(frozen=True)
+class CompensatorGains:
+    """Gains of T(v_err) in eq. 9: k_u, k_w > 0 [1/s] and saturations l_u, l_w > 0 [m/s^2, rad/s^2].
+
+    Defaults k = 4, l = 1: the adaptive example of Martins' package 44850 (the paper gives none).
+    """
+
+    k_u: float = 4.0
+    k_w: float = 4.0
+    l_u: float = 1.0
+    l_w: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("k_u", "k_w", "l_u", "l_w"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"CompensatorGains.{name} must be > 0, got {getattr(self, name)!r}")
+
+    def saturated_error(self, v_err: np.ndarray) -> np.ndarray:
+        """T(v_err) (..., 2): [l_u tanh(k_u/l_u u_err), l_w tanh(k_w/l_w w_err)]."""
+        l = np.array([self.l_u, self.l_w])
+        k = np.array([self.k_u, self.k_w])
+        return l * np.tanh(k / l * v_err)
+
+
+def regressor(v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, gains: CompensatorGains) -> np.ndarray:
+    """G (..., 2, 6) of eq. 10, so that eq. 9 is v_ref = G theta^."""
+    u_d, w_d = v_d[..., 0], v_d[..., 1]
+    u, w = v[..., 0], v[..., 1]
+    sigma = v_d_dot + gains.saturated_error(v_d - v)
+    G = np.zeros(v_d.shape[:-1] + (2, 6))
+    G[..., 0, 0] = sigma[..., 0]
+    G[..., 0, 2] = -w_d * w
+    G[..., 0, 3] = u_d
+    G[..., 1, 1] = sigma[..., 1]
+    G[..., 1, 2] = u_d * w - u * w_d
+    G[..., 1, 4] = u * w_d
+    G[..., 1, 5] = w_d
+    return G
+
+
+def _check(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
+    if arr.shape != shape:
+        raise InputError(f"{name} must have shape {shape}, got {arr.shape}")
+
+
+class Compensator(ABC):
+    """One interface for the compensation layer; a learned policy can sit here too."""
+
+    #: short name used in tables and the CLI
+    name: str = "compensator"
+
+    def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:  # noqa: B027
+        """Start new episodes for the given formations (default: all). Stateless by default."""
+
+    @abstractmethod
+    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        """v_ref (N, 3, 2) from v_d, v_d_dot, v (each (N, 3, 2)); dt = Ts [s]."""
+
+    @property
+    def theta_hat(self) -> np.ndarray | None:
+        """Current estimates (N, 3, 6), or None for a compensator without a model."""
+        return None
+
+
+class NoCompensation(Compensator):
+    """v_ref = v_d: the compensation layer switched off (the paper's first simulation)."""
+
+    name = "none"
+
+    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        return np.asarray(v_d, dtype=np.float64).copy()
+
+
+class FixedCompensation(Compensator):
+    """Eq. 9 with constant estimates theta^ (the paper's second simulation).
+
+    Args:
+        theta_hat: (6,), (3, 6) or (N, 3, 6) estimates (N broadcast at reset).
+        gains: T(v_err) gains.
+    """
+
+    name = "fixed"
+
+    def __init__(self, theta_hat: np.ndarray, gains: CompensatorGains | None = None) -> None:
+        theta_hat = np.asarray(theta_hat, dtype=np.float64)
+        if theta_hat.shape[-1:] != (6,) or not np.isfinite(theta_hat).all():
+            raise ConfigError(f"theta_hat must be finite with shape (..., 6), got {theta_hat.shape}")
+        validate_theta(theta_hat)
+        self.theta0 = theta_hat
+        self.gains = gains or CompensatorGains()
+        self._theta = np.broadcast_to(theta_hat, (1, 3, 6)).copy() if theta_hat.ndim < 3 else theta_hat.copy()
+
+    def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
+        base = np.broadcast_to(self.theta0, (num_formations, 3, 6))
+        if indices is None or self._theta.shape[0] != num_formations:
+            self._theta = base.copy()
+        else:
+            self._theta[indices] = base[indices]
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        return self._theta.copy()
+
+    def command(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v_ref, G) of eq. 9 for the current estimates."""
+        v_d, v_d_dot, v = (np.asarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v))
+        n = self._theta.shape[0]
+        for name, arr in (("v_d", v_d), ("v_d_dot", v_d_dot), ("v", v)):
+            _check(name, arr, (n, 3, 2))
+        G = regressor(v_d, v_d_dot, v, self.gains)
+        return np.einsum("nrij,nrj->nri", G, self._theta), G
+
+    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        return self.command(v_d, v_d_dot, v)[0]
+
+
+class AdaptiveCompensation(FixedCompensation):
+    """Eq. 9 with the robust update law of eq. 10 (the paper's third simulation).
+
+    Args:
+        theta_hat: initial estimates, as FixedCompensation.
+        gains: T(v_err) gains.
+        gamma: (6,) adaptation gains (diagonal of gamma), > 0.
+        Gamma: (6,) leakage (diagonal of Gamma), > 0; eq. 10's leakage rate is gamma * Gamma.
+        floor: projection floors on theta^ (default :data:`THETA_FLOOR`).
+        box: projection of theta^ onto a box around the initial estimates theta0 (see
+            :meth:`_box_bounds`), None: off. Why: at Ts = 0.1 s the inner loop of eq. 9 is
+            stable only while th2^ k_w Ts / th2 stays below ~2; a robot's saturation or
+            a shape step can push the estimates past that, the loop then chatters and the
+            chatter drives th2^ further up (seen here: th2^ 0.25 -> 9, then overflow
+            without actuator limits). Projection onto a known box is the standard robust
+            fix (Ioannou & Sun, Robust Adaptive Control, ch. 8); box = 4 keeps the paper's
+            40 %-wrong estimates inside the stable region.
+    Defaults: gamma = diag(1.7, 1.1, 0.5, 0.3, 0.01, 0.5) and gamma Gamma =
+    diag(0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001), from Martins' package 44850.
+    """
+
+    name = "adaptive"
+
+    def __init__(
+        self,
+        theta_hat: np.ndarray,
+        gains: CompensatorGains | None = None,
+        gamma: tuple[float, ...] = (1.7, 1.1, 0.5, 0.3, 0.01, 0.5),
+        Gamma: tuple[float, ...] | None = None,
+        floor: tuple[float, ...] = THETA_FLOOR,
+        box: float | None = 4.0,
+    ) -> None:
+        super().__init__(theta_hat, gains)
+        if box is not None and not box > 1.0:
+            raise ConfigError(f"box must be > 1 (or None), got {box!r}")
+        self.box = box
+        self.gamma = np.asarray(gamma, dtype=np.float64)
+        leak = np.array([0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001])
+        self.Gamma = leak / self.gamma if Gamma is None else np.asarray(Gamma, dtype=np.float64)
+        for name, arr in (("gamma", self.gamma), ("Gamma", self.Gamma)):
+            if arr.shape != (6,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise ConfigError(f"{name} must be 6 finite values > 0 (positive definite), got {arr}")
+        self.floor = np.asarray(floor, dtype=np.float64)
+
+    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        v_ref, G = self.command(v_d, v_d_dot, v)
+        v_err = np.asarray(v_d, dtype=np.float64) - np.asarray(v, dtype=np.float64)
+        grad = np.einsum("nrij,nri->nrj", G, v_err)  # G^T v_err
+        # Normalised step: the discrete loop gain of the update is ~ Ts gamma ||G||^2, which
+        # exceeds 2 (and the estimates blow up) when a shape step makes the regressor large.
+        norm = 1.0 + dt * np.einsum("j,nrij->nr", self.gamma, G * G)[..., None]
+        theta = (self._theta + dt * self.gamma * grad / norm) / (1.0 + dt * self.gamma * self.Gamma)
+        self._theta = np.maximum(theta, self.floor)
+        if self.box is not None:
+            lo, hi = self._box_bounds()
+            self._theta = np.clip(self._theta, lo, hi)
+        return v_ref
+
+    def _box_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Projection set: th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in
+        +- box * max(|th0|, 0.05) (th0: the initial estimates)."""
+        th0 = np.broadcast_to(self.theta0, self._theta.shape)
+        mag = np.abs(th0)
+        signed = np.zeros(6, dtype=bool)
+        signed[[2, 4]] = True
+        span = self.box * np.maximum(mag, 0.05)
+        lo = np.where(signed, -span, mag / self.box)
+        hi = np.where(signed, span, mag * self.box)
+        return lo, hi

@@ -1,0 +1,77 @@
+"""Fig. 3 of the paper: trajectories with desired (shaded) and actual (dashed) triangles,
+and the pose and shape errors over time. matplotlib is imported here only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_fig3"]
+
+_LABELS = {"none": "without dynamic compensation", "fixed": "with fixed dynamic compensation",
+           "adaptive": "with adaptive dynamic compensation"}
+
+
+def _trajectory(ax, run, every: float = 6.0) -> None:
+    from formation_env import geometry
+
+    x_des = geometry.inverse(run.q_des, check=False)
+    ax.plot(run.q_des[:, 0], run.q_des[:, 1], color="0.6", lw=1.0, label="desired centroid")
+    for i, c in enumerate(("C0", "C1", "C2")):
+        ax.plot(run.positions[:, 2 * i], run.positions[:, 2 * i + 1], color=c, lw=0.9,
+                label=f"R{i + 1}")
+    step = max(1, int(round(every / (run.t[1] - run.t[0]))))
+    for k in range(0, len(run.t), step):
+        d = x_des[k].reshape(3, 2)
+        ax.fill(d[:, 0], d[:, 1], color="0.75", alpha=0.6, lw=0)
+        a = np.vstack([run.positions[k].reshape(3, 2), run.positions[k, :2]])
+        ax.plot(a[:, 0], a[:, 1], "k--", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper right", fontsize=7)
+
+
+def _errors(axes, run) -> None:
+    names = [("x_F", "m"), ("y_F", "m"), ("psi_F", "rad"), ("p_F", "m"), ("q_F", "m"), ("beta_F", "rad")]
+    for j, (n, unit) in enumerate(names):
+        ax = axes[0] if j < 3 else axes[1]
+        ax.plot(run.t, run.q_err[:, j], lw=1.0, label=f"{n} error [{unit}]")
+    for ax, title in zip(axes, ("pose errors", "shape errors"), strict=True):
+        ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7, ncol=3)
+        ax.grid(alpha=0.3)
+    axes[1].set_xlabel("t [s]")
+
+
+def write_fig3(runs: dict, out: Path) -> list[Path]:
+    """Write fig3a/c (trajectories) and fig3b/d (errors) for 'none' and 'adaptive', plus
+    the same two panels for 'fixed' (not in the paper), as PNGs in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    letters = {"none": ("a", "b"), "adaptive": ("c", "d"), "fixed": ("e", "f")}
+    for method, (lt, le) in letters.items():
+        if method not in runs:
+            continue
+        run = runs[method]
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        _trajectory(ax, run)
+        ax.set_title(f"({lt}) Trajectory followed {_LABELS[method]}", fontsize=10)
+        paths.append(out / f"fig3{lt}_trajectory_{method}.png")
+        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+        _errors(axes, run)
+        fig.suptitle(f"({le}) Formation errors {_LABELS[method]}", fontsize=10)
+        paths.append(out / f"fig3{le}_errors_{method}.png")
+        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        plt.close(fig)
+    return paths
