@@ -32,8 +32,10 @@ def rk4_inplace(state, v_ref, delta, coef, a, dt, substeps, lim):  # pragma: no 
         for j in range(state.shape[2]):
             x, y, p = state[0, i, j], state[1, i, j], state[2, i, j]
             u, w = state[3, i, j], state[4, i, j]
-            ur = v_ref[i, j, 0] - delta[i, j, 0]  # eq. 8: H dv/dt + ... + Delta = v_ref
-            wr = v_ref[i, j, 1] - delta[i, j, 1]
+            # the servo accepts references within the velocity limits only; then eq. 8:
+            # H dv/dt + C v + F v + Delta = v_ref
+            ur = min(max(v_ref[i, j, 0], -lim[0]), lim[0]) - delta[i, j, 0]
+            wr = min(max(v_ref[i, j, 1], -lim[1]), lim[1]) - delta[i, j, 1]
             c = coef[i, j]
             aa = a[i, j]
             for _ in range(substeps):

@@ -9,8 +9,10 @@ solved for dv/dt:
     du/dt = (th3 w^2 - th4 u + u_ref - Delta_u) / th1
     dw/dt = (-th5 u w - th6 w + w_ref - Delta_w) / th2
 
-Actuator limits clip the accelerations, and the velocities are kept inside their bounds
-(an acceleration pushing a velocity past its bound is zeroed, then the state is clipped).
+Actuator limits: the servo clips the references to the velocity bounds (as the Pioneer's
+firmware does), the accelerations are clipped, and the velocities are kept inside their
+bounds (an acceleration pushing a velocity past its bound is zeroed, then the state is
+clipped).
 
 The integrator is one numba kernel looping over formations and robots: at N = 1 a numpy
 version spends ~99% of its time in ~400 small-array calls per step, at large N it spends

@@ -180,7 +180,7 @@ def test_reproduce_cli_json_and_figures(tmp_path):
 
 def test_import_formation_env_pulls_neither_torch_nor_baselines():
     code = "import sys, formation_env; print(sorted(m for m in ('torch', 'baselines', 'agents', \
-'stable_baselines3', 'numba', 'matplotlib') if m in sys.modules))"
+'stable_baselines3', 'numba', 'matplotlib', 'pettingzoo') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
     code = "import sys, baselines.reproduce; print('torch' in sys.modules)"

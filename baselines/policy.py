@@ -1,0 +1,54 @@
+"""The paper's multi-layer controller as a policy on the RL environments.
+
+It acts at the ``velocity`` action layer: it reads the measured state the env exposes
+(``core.signals``: the same float64 measurements the observations are made from), runs
+planning -> control layer -> conversion -> compensation, and returns normalised actions
+a = v_ref / [u_max, w_max]. Through ``parallel_env(action_layer="velocity")`` it produces
+the trajectory of ``formation-env reproduce`` (tests/test_envs.py checks it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.control_layer import FormationController
+from baselines.multilayer import MultiLayerController
+from baselines.paper_config import PaperSettings
+from baselines.reproduce import make_compensator
+
+__all__ = ["BaselinePolicy"]
+
+
+class BaselinePolicy:
+    """Multi-layer controller (none / fixed / adaptive compensation) for an env's core.
+
+    Args:
+        core: the env's :class:`formation_env.core.FormationCore` (``env.core`` or
+            ``env.unwrapped.core``); its plan and robots are used.
+        method: "none", "fixed" or "adaptive" (estimates: ``settings.estimate_error``).
+        settings: gains and estimate error (default: the reproduction's).
+    """
+
+    def __init__(self, core, method: str = "adaptive", settings: PaperSettings | None = None) -> None:
+        s = settings or PaperSettings()
+        self.core = core
+        lim = core.robot.limits
+        self.controller = MultiLayerController(
+            core._plan_at, FormationController(s.kappa), make_compensator(method, s, core.robot.theta),
+            core.robot.a, core.dt, accel_clip=(lim.du_max, lim.dw_max) if s.clip_vd_dot else (np.inf,) * 2)
+        self.method = method
+
+    def reset(self, indices: np.ndarray | None = None) -> None:
+        """Call after the env's reset (all formations, or those in ``indices``)."""
+        self.controller.reset(self.core.n, indices)
+
+    def actions(self) -> np.ndarray:
+        """(N, 3, 2) normalised actions for the core's current measurements."""
+        s = self.core.signals
+        v_ref = self.controller(s["t"], s["pose"], s["velocity"])
+        return v_ref / self.core.v_max
+
+    def parallel_actions(self) -> dict[str, np.ndarray]:
+        """Actions as the PettingZoo dict for an N = 1 env."""
+        a = self.actions()[0]
+        return {f"robot_{i}": a[i] for i in range(3)}

@@ -1,0 +1,59 @@
+"""Centralised Gymnasium face: one agent drives all three robots (``formation_env/Formation-v0``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from formation_env._rendering import RenderMixin, check_render_mode
+from formation_env.core import OBS_CLIP, FormationCore
+from formation_env.errors import InputError
+
+__all__ = ["FormationGymEnv"]
+
+
+class FormationGymEnv(RenderMixin, gym.Env):
+    """The formation task of :class:`formation_env.parallel.FormationParallelEnv`, centralised.
+
+    Observation: the three robots' observations concatenated, ``Box(-10, 10, (3 D,), float32)``
+    (robot 0 first; layout and scaling as in the PettingZoo env's docstring). Action:
+    ``Box(-1, 1, (6,), float32)`` = [u0, w0, u1, w1, u2, w2] normalised, mapped as there.
+    Reward, starting state, episode end and arguments: as the PettingZoo env; ``info`` holds
+    ``episode_metrics`` (IAE/ITAE of P_F and S_F) at the end of an episode.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str = "paper", action_layer: str = "velocity",
+                 max_cycles: int | None = None, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        self.core = FormationCore(1, scenario=scenario, action_layer=action_layer,
+                                  max_cycles=max_cycles, **kwargs)
+        self.render_mode = check_render_mode(render_mode)
+        d = 3 * self.core.obs_dim
+        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self.core.reset(seed=seed, options=options)
+        self._reset_render()
+        return obs.reshape(-1), {}
+
+    def step(self, action: np.ndarray):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (6,):
+            raise InputError(f"action must have shape (6,) = 3 robots x [u, w], got {a.shape}")
+        obs, reward, term, trunc, info = self.core.step(a.reshape(1, 3, 2))
+        te, tr = bool(term[0]), bool(trunc[0])
+        out: dict[str, Any] = {}
+        if te or tr:
+            out["episode_metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics().items()}
+            out["episode_metrics"].update(collision=bool(info["collision"][0]),
+                                          diverged=bool(info["diverged"][0]))
+        if self.render_mode == "human":
+            self.render()
+        return obs.reshape(-1), float(reward[0]), te, tr, out

@@ -1,0 +1,168 @@
+"""PettingZoo faces: the three robots as agents of a ParallelEnv, and its AEC view."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from formation_env._rendering import RenderMixin, check_render_mode
+from formation_env.core import OBS_CLIP, FormationCore
+from formation_env.errors import InputError
+
+__all__ = ["AGENTS", "FormationParallelEnv", "env", "parallel_env"]
+
+AGENTS = ("robot_0", "robot_1", "robot_2")
+
+
+class FormationParallelEnv(RenderMixin, ParallelEnv):
+    """Three unicycle robots keeping a formation along a planned path (the paper's task).
+
+    ## Description
+    A formation of three unicycle-like robots (kinematics eq. 1, velocity-input dynamics
+    eq. 8, Pioneer 3-DX parameters) must track a desired centroid pose P_F and shape S_F
+    (eqs. 3-5) given by the off-line planning layer. Each robot is an agent; the reward is
+    shared. ``action_layer`` chooses where in the paper's multi-layer scheme the agents act
+    (see :mod:`formation_env.core`): robot velocity references ("velocity"), replacing the
+    dynamic compensation layer ("compensation"), or a residual on top of a baseline
+    compensator ("residual", adaptive by default).
+
+    ## Action Space
+    Per agent ``Box(-1, 1, (2,), float32)``: normalised [u, w]. "velocity" and
+    "compensation": v_ref = a * [u_max, w_max] = a * [0.75 m/s, 1.745 rad/s];
+    "residual": v_ref = v_ref_base + a * residual_scale (default [0.2 m/s, 0.5 rad/s]).
+    Out-of-range actions are clipped; wrong shapes and NaN/inf raise InputError.
+
+    ## Observation Space
+    Per agent ``Box(-10, 10, (D,), float32)``, D = 23 / 29 / 31 (velocity / compensation /
+    residual); entries are clipped to +-10:
+
+    | index | quantity | scaling |
+    |---|---|---|
+    | 0-5 | formation error q_des - q = [xF, yF, psiF, pF, qF, betaF] | / [1 m, 1 m, pi, 1 m, 1 m, pi] |
+    | 6-11 | desired formation velocity q_des_dot | / [0.5 m/s, 0.5 m/s, 1 rad/s, 0.5, 0.5, 1] |
+    | 12-13 | own desired position minus own position, in the robot's frame | m |
+    | 14-15 | sin, cos of (path heading - own heading) | - |
+    | 16-17 | own measured velocity [u, w] | / [u_max, w_max] |
+    | 18-20 | one-hot robot index | - |
+    | 21-22 | own previous action | - |
+    | 23-24 | v_d, the control layer's desired velocity (compensation, residual) | / [u_max, w_max] |
+    | 25-26 | v_d_dot (backward difference) | / [0.3 m/s^2, 1.745 rad/s^2] |
+    | 27-28 | velocity error v_d - v | / [u_max, w_max] |
+    | 29-30 | baseline compensator's v_ref (residual only) | / [u_max, w_max] |
+
+    Positions and velocities are measured (sensor noise per scenario).
+
+    ## Rewards
+    Shared by the agents, per step of Ts = 0.1 s:
+    ``-Ts (||e_P|| + ||e_S|| + 0.1 mean ||v_d - v|| + 0.01 mean ||a||^2) - 10 [failure]``
+    (weights: :class:`formation_env.core.RewardWeights`); with the velocity and effort weights
+    at 0 the return is minus the paper's IAE_P + IAE_S.
+
+    ## Starting State
+    Robots at rest on the desired formation at t = 0, heading along the path, plus the
+    scenario's random offsets; robot parameters randomised per the scenario.
+
+    ## Episode End
+    Termination: two robots closer than ``collision_distance`` (0.3 m), or the formation
+    error ||e_P|| + ||e_S|| above ``divergence_error`` (5), or a degenerate (collinear)
+    formation, or a non-finite state. Truncation: ``max_cycles`` steps (default 600 = the
+    paper's 60 s).
+
+    ## Arguments
+    ``parallel_env(scenario="paper", action_layer="velocity", max_cycles=None,
+    render_mode=None, **kwargs)``; scenarios: see :data:`formation_env.scenarios.SCENARIOS`
+    (also ``reset(options={"scenario": name})``); kwargs go to
+    :class:`formation_env.core.FormationCore` (robot, dt, substeps, kappa, residual_base,
+    residual_scale, estimate_error, reward, collision_distance, divergence_error).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "formation_v0",
+                "is_parallelizable": True, "render_fps": 10}
+
+    def __init__(self, scenario: str = "paper", action_layer: str = "velocity",
+                 max_cycles: int | None = None, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        self.core = FormationCore(1, scenario=scenario, action_layer=action_layer,
+                                  max_cycles=max_cycles, **kwargs)
+        self.render_mode = check_render_mode(render_mode)
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        d = self.core.obs_dim
+        obs_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, act_space)
+        self.state_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (3 * d,), np.float32)
+        self._obs = np.zeros((3, d), np.float32)
+        self._action = np.zeros((1, 3, 2))
+
+    @property
+    def max_cycles(self) -> int:
+        """Steps before truncation."""
+        return self.core.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self.core.set_max_cycles(value)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._obs = self.core.reset(seed=seed, options=options)[0]
+        self.agents = list(self.possible_agents)
+        self._reset_render()
+        return dict(zip(self.agents, self._obs, strict=True)), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, np.ndarray]):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset()")
+        if set(actions) != set(self.agents):
+            raise InputError(f"actions must have exactly the keys {self.agents}, got {sorted(actions)}")
+        act = self._action
+        for i, agent in enumerate(self.agents):
+            a = np.asarray(actions[agent], dtype=np.float64)
+            if a.shape != (2,):
+                raise InputError(f"action of {agent} must have shape (2,), got {a.shape}")
+            act[0, i] = a
+        obs, reward, term, trunc, info = self.core.step(act)
+        self._obs = obs[0]
+        r, te, tr = float(reward[0]), bool(term[0]), bool(trunc[0])
+        agents = self.agents
+        observations = dict(zip(agents, self._obs, strict=True))
+        rewards = dict.fromkeys(agents, r)
+        terminations = dict.fromkeys(agents, te)
+        truncations = dict.fromkeys(agents, tr)
+        if te or tr:
+            ep = {k: float(v[0]) for k, v in self.core.episode_metrics().items()}
+            ep.update(collision=bool(info["collision"][0]), diverged=bool(info["diverged"][0]))
+            infos = {a: {"episode_metrics": ep} for a in agents}
+            self.agents = []
+        else:
+            infos = {a: {} for a in agents}
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state: the three agents' observations concatenated, (3 D,) float32."""
+        return self._obs.reshape(-1).copy()
+
+
+
+def parallel_env(**kwargs: Any) -> FormationParallelEnv:
+    """The PettingZoo ParallelEnv (see :class:`FormationParallelEnv` for the arguments)."""
+    return FormationParallelEnv(**kwargs)
+
+
+def env(**kwargs: Any):
+    """The AEC view of :func:`parallel_env` (PettingZoo's parallel_to_aec conversion)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(**kwargs))

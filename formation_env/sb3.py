@@ -1,0 +1,114 @@
+"""A native Stable-Baselines3 VecEnv: every robot of every formation is one slot.
+
+``make_vec_env(num_envs, **kwargs)`` gives 3 * num_envs slots (parameter sharing: one policy
+acts for each robot on its own observation); slot 3 k + i is robot i of formation k. It
+follows SB3's DummyVecEnv conventions: auto-reset on done, ``terminal_observation`` and
+``TimeLimit.truncated`` in the infos of the finished slots, ``reset_infos``, and seeding via
+``VecEnv.seed(s)`` (which ``PPO(..., seed=s)`` calls): formation k then gets seed s + k.
+This module imports SB3; the rest of formation_env does not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from formation_env.core import OBS_CLIP, FormationCore
+from formation_env.errors import InputError
+
+__all__ = ["FormationVecEnv", "make_vec_env"]
+
+
+class FormationVecEnv(VecEnv):
+    """3 * num_formations slots over one batched :class:`FormationCore`.
+
+    Args:
+        num_formations: formations simulated side by side.
+        **kwargs: FormationCore arguments (scenario, action_layer, max_cycles, ...).
+    """
+
+    def __init__(self, num_formations: int, **kwargs: Any) -> None:
+        self.core = FormationCore(num_formations, **kwargs)
+        d = self.core.obs_dim
+        super().__init__(3 * self.core.n, spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32),
+                         spaces.Box(-1.0, 1.0, (2,), np.float32))
+        self._actions = np.zeros((self.core.n, 3, 2))
+        self._obs = np.zeros((self.num_envs, d), np.float32)
+
+    @property
+    def num_formations(self) -> int:
+        return self.core.n
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0]
+        options = self._options[0] or None
+        self._obs = self.core.reset(seed=seed, options=options).reshape(self.num_envs, -1)
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return self._obs.copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise InputError(f"actions must have shape ({self.num_envs}, 2) (one [u, w] per robot "
+                             f"slot), got {a.shape}")
+        self._actions = a.reshape(self.core.n, 3, 2)  # NaN/inf are rejected by core.step
+
+    def step_wait(self):
+        obs, reward, term, trunc, info = self.core.step(self._actions)
+        done = term | trunc
+        rewards = np.repeat(reward.astype(np.float32), 3)
+        dones = np.repeat(done, 3)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if done.any():
+            idx = np.flatnonzero(done)
+            metrics = self.core.episode_metrics()
+            for k in idx:
+                ep = {name: float(v[k]) for name, v in metrics.items()}
+                for i in range(3):
+                    infos[3 * k + i] = {
+                        "terminal_observation": obs[k, i].copy(),
+                        "TimeLimit.truncated": bool(trunc[k] and not term[k]),
+                        "episode_metrics": ep,
+                    }
+            obs = self.core.reset(indices=idx)
+            for k in idx:
+                for i in range(3):
+                    self.reset_infos[3 * k + i] = {}
+        self._obs = obs.reshape(self.num_envs, -1)
+        return self._obs.copy(), rewards, dones, infos
+
+    def close(self) -> None:
+        pass
+
+    # ---- the attribute protocol: every slot shares one core -------------------------
+    def _count(self, indices: VecEnvIndices) -> int:
+        return len(list(self._get_indices(indices)))
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        target = self if hasattr(self, attr_name) and attr_name != "core" else self.core
+        return [getattr(target, attr_name)] * self._count(indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self.core, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        result = getattr(self.core, method_name)(*method_args, **method_kwargs)
+        return [result] * self._count(indices)
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False] * self._count(indices)
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None] * self.num_envs
+
+
+def make_vec_env(num_envs: int, **kwargs: Any) -> FormationVecEnv:
+    """A native SB3 VecEnv over ``num_envs`` formations (3 * num_envs robot slots)."""
+    return FormationVecEnv(num_envs, **kwargs)
