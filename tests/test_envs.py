@@ -72,7 +72,7 @@ def test_vec_env_follows_dummy_vec_env_conventions():
     venv.seed(11)
     obs = venv.reset()
     assert obs.shape == (6, 29) and obs.dtype == np.float32
-    for k in range(5):
+    for _ in range(5):
         obs, rew, done, infos = venv.step(np.zeros((6, 2), np.float32))
         assert rew.shape == (6,) and rew[0] == rew[1] == rew[2]
     assert done.all()
