@@ -7,6 +7,9 @@ import sys
 
 _COMMANDS = {
     "reproduce": ("baselines.reproduce", "the paper's three simulations: Table I and Fig. 3"),
+    "train": ("agents.train", "train a learned compensation layer (SB3 PPO/SAC)"),
+    "evaluate": ("agents.benchmark:main_evaluate", "roll a saved policy or a baseline over scenarios"),
+    "benchmark": ("agents.benchmark", "learned vs adaptive compensation on held-out scenarios"),
 }
 
 
@@ -23,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     import importlib
 
-    return int(importlib.import_module(_COMMANDS[name][0]).main(rest) or 0)
+    module, _, func = _COMMANDS[name][0].partition(":")
+    return int(getattr(importlib.import_module(module), func or "main")(rest) or 0)
 
 
 if __name__ == "__main__":

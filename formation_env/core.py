@@ -211,10 +211,14 @@ class FormationCore:
 
     def _episode_stats_reset(self, idx: np.ndarray) -> None:
         if not hasattr(self, "_iae"):
-            self._iae = np.zeros((self.n, 2))
-            self._itae = np.zeros((self.n, 2))
+            self._iae = np.zeros((self.n, 2))  # sum Ts ||e|| of P_F and S_F
+            self._itae = np.zeros((self.n, 2))  # sum t Ts ||e||
+            self._sse = np.zeros((self.n, 2))  # sum Ts ||e||^2
+            self._effort = np.zeros(self.n)  # sum Ts mean_i ||v_ref_i||^2
         self._iae[idx] = 0.0
         self._itae[idx] = 0.0
+        self._sse[idx] = 0.0
+        self._effort[idx] = 0.0
 
     # ------------------------------------------------------------------ step
     def check_action(self, action: object) -> np.ndarray:
@@ -239,7 +243,8 @@ class FormationCore:
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance all formations; returns (obs, reward (N,), terminated, truncated, info)."""
         a = self.check_action(action)
-        self.sim.step(self.v_ref(a))
+        v_ref = self.v_ref(a)
+        self.sim.step(v_ref)
         self._prev_action = np.clip(a, -1.0, 1.0)
         diverged = self.sim.zero_diverged()  # keeps observations finite; the episode ends
         obs = self._observe()
@@ -249,6 +254,8 @@ class FormationCore:
         t = self.sim.t
         self._iae += self.dt * np.stack([err_p, err_s], -1)
         self._itae += self.dt * t[:, None] * np.stack([err_p, err_s], -1)
+        self._sse += self.dt * np.stack([err_p**2, err_s**2], -1)
+        self._effort += self.dt * (v_ref**2).sum(-1).mean(-1)
         collision = self._min_distance() < self.collision_distance
         diverged = diverged | (err_p + err_s > self.divergence_error) | s["degenerate"]
         terminated = collision | diverged
@@ -262,9 +269,14 @@ class FormationCore:
         return obs, reward, terminated, truncated, info
 
     def episode_metrics(self) -> dict[str, np.ndarray]:
-        """Running IAE/ITAE (N,) of P_F and S_F of the current episodes (Table I's indexes)."""
+        """Running indexes (N,) of the current episodes: IAE/ITAE of P_F and S_F (Table I's,
+        sum Ts ||e|| and sum t Ts ||e||), RMSE_P/RMSE_S = sqrt(mean ||e||^2) and effort =
+        sum Ts mean_i ||v_ref_i||^2 [(m/s)^2 s + (rad/s)^2 s]."""
+        duration = np.maximum(self.sim.t, self.dt)
         return {"IAE_P": self._iae[:, 0].copy(), "IAE_S": self._iae[:, 1].copy(),
-                "ITAE_P": self._itae[:, 0].copy(), "ITAE_S": self._itae[:, 1].copy()}
+                "ITAE_P": self._itae[:, 0].copy(), "ITAE_S": self._itae[:, 1].copy(),
+                "RMSE_P": np.sqrt(self._sse[:, 0] / duration), "RMSE_S": np.sqrt(self._sse[:, 1] / duration),
+                "effort": self._effort.copy()}
 
     def _min_distance(self) -> np.ndarray:
         x = self.sim.positions.reshape(self.n, 3, 2)

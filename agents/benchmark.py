@@ -1,0 +1,170 @@
+"""The headline comparison: learned vs analytical compensation on held-out scenarios.
+
+    formation-env benchmark [--seeds 20] [--out out/benchmark] [--json FILE] [--quick]
+    formation-env evaluate POLICY [--scenario NAME ...] [--seeds 20] [--json FILE]
+
+Methods: ``none``, ``fixed`` and ``adaptive`` compensation (the paper's three, 40 %-wrong
+initial estimates), ``learned_replace`` (a policy replacing the compensation layer) and
+``learned_residual`` (a residual on top of adaptive compensation); the learned ones are the
+policies shipped in ``agents/policies`` (made by ``formation-env train``, commands in their
+sidecars). Scenarios: the paper's; theta +-40 %; a payload mid-run; sensor noise; a
+trajectory family unseen in training. Seeds 10**6 + k (training and validation never use
+them). Metrics per run: IAE/ITAE of P_F and S_F, RMSE, failure (collision/divergence),
+control effort; summarised as mean and 95 % t-interval over seeds, and the mean of the
+worst 10 % of runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluation import BASELINES, METRICS, TEST_SEED0, load_method, rollout
+from agents.stats import mean_ci95, worst_fraction_mean
+
+__all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "run_benchmark", "summarise"]
+
+POLICY_DIR = Path(__file__).resolve().parent / "policies"
+LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
+           "learned_residual": POLICY_DIR / "ppo_residual.zip"}
+SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories")
+TABLE_METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S")
+
+
+def summarise(method: str, scenario: str, runs: dict) -> dict:
+    """One JSON result row from per-seed arrays."""
+    row: dict = {"method": method, "scenario": scenario}
+    for m in METRICS:
+        mean, ci = mean_ci95(runs[m])
+        row[m] = {"mean": mean, "ci95": ci}
+    row["failure_rate"] = float(np.mean(runs["failure"]))
+    row["worst10"] = {m: worst_fraction_mean(runs[m]) for m in ("IAE_P", "IAE_S")}
+    row["num_seeds"] = int(len(runs["failure"]))
+    return row
+
+
+def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int = 20,
+                  seed0: int = TEST_SEED0) -> tuple[list[dict], dict]:
+    """Rows for every (method, scenario) and the paper-scenario paths of formation 0."""
+    rows, paths = [], {}
+    for name, spec in methods.items():
+        method = load_method(spec, name)
+        for sc in scenarios:
+            runs = rollout(method, sc, num_seeds, seed0, record=(sc == "paper"))
+            rows.append(summarise(name, sc, runs))
+            if sc == "paper":
+                paths[name] = (runs["path"], runs["desired"])
+    return rows, paths
+
+
+def markdown(rows: list[dict]) -> str:
+    head = ("| scenario | method | " + " | ".join(TABLE_METRICS)
+            + " | RMSE_P | worst10 IAE_P | failure | effort |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    order = {s: i for i, s in enumerate(SCENARIOS)}
+    for r in sorted(rows, key=lambda r: order.get(r["scenario"], len(order))):
+        cells = [f"{r[m]['mean']:.3g} ± {r[m]['ci95']:.2g}" for m in TABLE_METRICS]
+        lines.append(f"| {r['scenario']} | {r['method']} | " + " | ".join(cells)
+                     + f" | {r['RMSE_P']['mean']:.3g} | {r['worst10']['IAE_P']:.3g} | "
+                     f"{r['failure_rate']:.0%} | {r['effort']['mean']:.3g} |")
+    return "\n".join(lines)
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "scenario", *[f"{m}_{s}" for m in METRICS for s in ("mean", "ci95")],
+                    "worst10_IAE_P", "worst10_IAE_S", "failure_rate", "num_seeds"])
+        for r in rows:
+            w.writerow([r["method"], r["scenario"], *[r[m][s] for m in METRICS for s in ("mean", "ci95")],
+                        r["worst10"]["IAE_P"], r["worst10"]["IAE_S"], r["failure_rate"], r["num_seeds"]])
+
+
+def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    lookup = {(r["method"], r["scenario"]): r for r in rows}
+    files = []
+    for m in (*TABLE_METRICS, "RMSE_P", "effort"):
+        fig, ax = plt.subplots(figsize=(10, 4))
+        width = 0.8 / len(methods)
+        for i, meth in enumerate(methods):
+            means = [lookup[(meth, s)][m]["mean"] for s in scenarios]
+            cis = [lookup[(meth, s)][m]["ci95"] for s in scenarios]
+            ax.bar(np.arange(len(scenarios)) + i * width, means, width, yerr=cis, capsize=2, label=meth)
+        ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2, scenarios)
+        ax.set_ylabel(m)
+        ax.set_title(f"{m}: mean and 95 % CI over seeds (lower is better)")
+        ax.legend(fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        files.append(out / f"bar_{m}.png")
+        fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+        plt.close(fig)
+    fig, axes = plt.subplots(1, len(paths), figsize=(4 * len(paths), 3.5), sharey=True)
+    for ax, (meth, (path, desired)) in zip(np.atleast_1d(axes), paths.items(), strict=True):
+        ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=2, label="desired")
+        ax.plot(path[:, 0], path[:, 1], lw=1, label="centroid")
+        ax.set_title(meth, fontsize=9)
+        ax.set_aspect("equal")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    files.append(out / "trajectories_paper.png")
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return files
+
+
+def _report(rows: list[dict], paths: dict, out: Path, json_path: Path | None, figures: bool) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    table = markdown(rows)
+    print(table)
+    (out / "benchmark.md").write_text(table + "\n")
+    write_csv(rows, out / "benchmark.csv")
+    if figures:
+        print("figures:", ", ".join(str(p) for p in plots(rows, paths, out)))
+    if json_path:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps({"results": rows}, indent=2))
+        print("json:", json_path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="formation-env benchmark", description=__doc__.split("\n")[0])
+    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--out", type=Path, default=Path("out/benchmark"))
+    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--quick", action="store_true", help="3 seeds, 2 scenarios (smoke test)")
+    args = p.parse_args(argv)
+    methods = {b: b for b in BASELINES}
+    for name, path in LEARNED.items():
+        methods[name] = str(path)
+    scenarios = SCENARIOS[:2] if args.quick else SCENARIOS
+    rows, paths = run_benchmark(methods, scenarios, 3 if args.quick else args.seeds)
+    _report(rows, paths, args.out, args.json, not args.no_figures)
+    return 0
+
+
+def main_evaluate(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="formation-env evaluate",
+                                description="roll a saved policy or a baseline over scenarios and seeds")
+    p.add_argument("policy", help="none | fixed | adaptive | path/to/model.zip (with its .json sidecar)")
+    p.add_argument("--scenario", action="append", default=None,
+                   help=f"repeatable; default: {', '.join(SCENARIOS)}")
+    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--seed0", type=int, default=TEST_SEED0)
+    p.add_argument("--out", type=Path, default=Path("out/evaluate"))
+    p.add_argument("--json", type=Path, default=None)
+    args = p.parse_args(argv)
+    rows, paths = run_benchmark({Path(args.policy).stem: args.policy}, tuple(args.scenario or SCENARIOS),
+                                args.seeds, args.seed0)
+    _report(rows, paths, args.out, args.json, figures=False)
+    return 0

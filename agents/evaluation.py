@@ -1,0 +1,93 @@
+"""Roll policies over scenarios and seeds: the shared engine of ``evaluate`` and ``benchmark``.
+
+A *method* is a baseline compensator (``none``, ``fixed``, ``adaptive``: the env's residual
+layer with a zero residual on that compensator, which is exactly the baseline) or a saved
+SB3 policy (its sidecar JSON says which action layer it was trained on). One rollout runs
+``num_seeds`` formations side by side in one VecEnv seeded ``seed0`` (formation k: seed0 + k),
+the same seeds for every method, so comparisons are paired. Each formation's first episode
+counts; later auto-reset episodes are ignored.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formation_env.sb3 import make_vec_env
+
+__all__ = ["BASELINES", "TEST_SEED0", "Method", "load_method", "rollout"]
+
+BASELINES = ("none", "fixed", "adaptive")
+TEST_SEED0 = 1_000_000  # test seeds: training uses 0.., validation 500,000..
+METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S", "RMSE_P", "RMSE_S", "effort")
+
+
+@dataclass
+class Method:
+    """A policy and the env configuration it acts in."""
+
+    name: str
+    env_kwargs: dict[str, Any]
+    model: Any = None  # SB3 model, or None for a zero residual (a baseline)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.model is None:
+            return np.zeros((obs.shape[0], 2), np.float32)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return action
+
+
+def load_method(spec: str, name: str | None = None) -> Method:
+    """A baseline name or the path of an SB3 zip with its ``.json`` sidecar."""
+    if spec in BASELINES:
+        return Method(spec, {"action_layer": "residual", "residual_base": spec})
+    path = Path(spec)
+    if not path.exists():
+        raise SystemExit(f"no policy {spec!r}: give one of {', '.join(BASELINES)} or an SB3 .zip path")
+    sidecar = path.with_suffix(".json")
+    if not sidecar.exists():
+        raise SystemExit(f"{path} has no sidecar {sidecar.name} (written by formation-env train)")
+    cfg = json.loads(sidecar.read_text())["config"]
+    from stable_baselines3 import PPO, SAC
+
+    model = {"ppo": PPO, "sac": SAC}[cfg["algo"]].load(path, device="cpu")
+    kwargs: dict[str, Any] = {"action_layer": cfg["layer"]}
+    if cfg["layer"] == "residual":
+        kwargs.update(residual_base=cfg["residual_base"], residual_scale=tuple(cfg["residual_scale"]))
+    return Method(name or path.stem, kwargs, model)
+
+
+def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TEST_SEED0,
+            record: bool = False) -> dict[str, Any]:
+    """Per-seed metrics (arrays (num_seeds,)) of one method on one scenario.
+
+    Returns METRICS arrays, ``failure`` (bool array: collision or divergence), and with
+    ``record`` the centroid path of formation 0 (``path``: (K, 2)) and its desired one.
+    """
+    venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
+    venv.seed(seed0)
+    obs = venv.reset()
+    n = num_seeds
+    done_once = np.zeros(n, bool)
+    out: dict[str, np.ndarray] = {m: np.zeros(n) for m in METRICS}
+    failure = np.zeros(n, bool)
+    path, desired = [], []
+    while not done_once.all():
+        if record and not done_once[0]:
+            path.append(venv.core.signals["q"][0, :2].copy())
+            desired.append(venv.core.signals["q_des"][0, :2].copy())
+        obs, _, dones, infos = venv.step(method.act(obs))
+        for k in np.flatnonzero(dones[::3] & ~done_once):
+            info = infos[3 * k]
+            for m in METRICS:
+                out[m][k] = info["episode_metrics"][m]
+            failure[k] = not info["TimeLimit.truncated"]
+            done_once[k] = True
+    result: dict[str, Any] = {**out, "failure": failure}
+    if record:
+        result["path"], result["desired"] = np.array(path), np.array(desired)
+    return result

@@ -1,0 +1,42 @@
+"""Summary statistics of the benchmark: mean with a 95 % confidence interval, worst case."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["mean_ci95", "t_critical_975", "worst_fraction_mean"]
+
+# Two-sided 95 % critical values of Student's t for df = 1..30 (standard tables).
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def t_critical_975(df: int) -> float:
+    """t_{0.975, df}; beyond the table a Cornish-Fisher expansion (error < 1e-3 for df > 30)."""
+    if df < 1:
+        raise ValueError(f"need df >= 1, got {df}")
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z = 1.959964
+    return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+
+
+def mean_ci95(values: np.ndarray) -> tuple[float, float]:
+    """(mean, half-width of the 95 % t-interval of the mean); half-width 0 for one value."""
+    x = np.asarray(values, dtype=np.float64).ravel()
+    if x.size == 0:
+        raise ValueError("no values")
+    if x.size == 1:
+        return float(x[0]), 0.0
+    half = t_critical_975(x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean()), float(half)
+
+
+def worst_fraction_mean(values: np.ndarray, fraction: float = 0.1) -> float:
+    """Mean of the worst (largest) ``fraction`` of the values (at least one value)."""
+    x = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    k = max(1, int(math.ceil(fraction * x.size)))
+    return float(x[-k:].mean())

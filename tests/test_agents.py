@@ -1,0 +1,85 @@
+"""Learned compensation: statistics on known inputs, training smoke run, shipped policies,
+evaluation determinism."""
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.benchmark import LEARNED, markdown, summarise
+from agents.evaluation import load_method, rollout
+from agents.stats import mean_ci95, t_critical_975, worst_fraction_mean
+
+
+def test_t_critical_values_match_tables():
+    assert t_critical_975(1) == pytest.approx(12.706)
+    assert t_critical_975(19) == pytest.approx(2.093)
+    assert t_critical_975(40) == pytest.approx(2.021, abs=1e-3)
+    assert t_critical_975(120) == pytest.approx(1.980, abs=1e-3)
+    with pytest.raises(ValueError):
+        t_critical_975(0)
+
+
+def test_mean_ci95_and_worst_fraction_on_known_inputs():
+    mean, ci = mean_ci95([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert mean == 3.0
+    assert ci == pytest.approx(2.776 * np.sqrt(2.5) / np.sqrt(5))
+    assert mean_ci95([7.0]) == (7.0, 0.0)
+    assert worst_fraction_mean(np.arange(1, 21)) == pytest.approx(19.5)  # worst 2 of 20
+    assert worst_fraction_mean([3.0, 1.0]) == 3.0
+    rng = np.random.default_rng(0)  # coverage of the interval: ~95 % of 2000 trials
+    hits = 0
+    for _ in range(2000):
+        m, c = mean_ci95(rng.normal(10, 2, 20))
+        hits += abs(m - 10) <= c
+    assert 0.93 < hits / 2000 < 0.97
+
+
+def test_summary_row_has_the_documented_json_shape():
+    runs = {m: np.arange(4.0) for m in ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S", "RMSE_P", "RMSE_S", "effort")}
+    runs["failure"] = np.array([True, False, False, False])
+    row = summarise("adaptive", "paper", runs)
+    assert {"method", "scenario", "IAE_P", "IAE_S", "ITAE_P", "ITAE_S", "failure_rate"} <= set(row)
+    assert set(row["IAE_P"]) == {"mean", "ci95"} and row["failure_rate"] == 0.25
+    assert "| paper | adaptive |" in markdown([row])
+
+
+def test_baseline_evaluation_is_deterministic_and_matches_the_reproduction():
+    from baselines.reproduce import run_paper
+
+    a = rollout(load_method("adaptive"), "test_theta", num_seeds=3)
+    b = rollout(load_method("adaptive"), "test_theta", num_seeds=3)
+    for key in ("IAE_P", "IAE_S", "effort"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert len(set(a["IAE_P"])) == 3  # theta differs per seed
+    paper = rollout(load_method("adaptive"), "paper", num_seeds=2)
+    assert paper["IAE_P"][0] == pytest.approx(run_paper()["adaptive"].metrics["IAE_P"], rel=1e-9)
+
+
+def test_training_a_few_thousand_steps_saves_a_loadable_model(tmp_path):
+    from agents.train import TrainConfig, train
+
+    cfg = TrainConfig(timesteps=3072, num_envs=2, eval_every=1536, eval_episodes=1, checkpoints=1,
+                      algo_kwargs={"n_steps": 256, "batch_size": 384})
+    best = train(cfg, tmp_path, ["--timesteps", "3072"])
+    meta = json.loads(best.with_suffix(".json").read_text())
+    assert meta["command"].startswith("formation-env train") and meta["seed"] == 0
+    assert {"torch", "stable_baselines3", "numpy"} <= set(meta["versions"])
+    method = load_method(str(best))
+    out = rollout(method, "paper", num_seeds=1)
+    assert np.isfinite(out["IAE_P"]).all()
+
+
+@pytest.mark.parametrize("name", sorted(LEARNED))
+def test_shipped_policies_load_and_act(name):
+    path = LEARNED[name]
+    assert path.exists() and path.with_suffix(".json").exists(), f"{path} is not shipped"
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["command"].startswith("formation-env train")
+    method = load_method(str(path), name)
+    obs = np.zeros((6, 29 if "replace" in name else 31), np.float32)
+    act = method.act(obs)
+    assert act.shape == (6, 2) and np.isfinite(act).all()
+    a = rollout(method, "test_noise", num_seeds=2)
+    b = rollout(method, "test_noise", num_seeds=2)
+    np.testing.assert_array_equal(a["IAE_P"], b["IAE_P"])
