@@ -47,10 +47,14 @@ class TrainConfig:
     eval_episodes: int = 8  # formations per evaluation
     checkpoints: int = 4
     torch_threads: int = 1
+    reward: dict[str, float] = field(default_factory=dict)  # RewardWeights overrides
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def env_kwargs(self) -> dict[str, Any]:
-        kw: dict[str, Any] = {"scenario": self.scenario, "action_layer": self.layer}
+        from formation_env.core import RewardWeights
+
+        kw: dict[str, Any] = {"scenario": self.scenario, "action_layer": self.layer,
+                              "reward": RewardWeights(**self.reward)}
         if self.layer == "residual":
             kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
         return kw
@@ -109,8 +113,9 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     torch.set_num_threads(cfg.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
     venv = VecMonitor(make_vec_env(cfg.num_envs, **cfg.env_kwargs()))
-    eval_env = VecMonitor(make_vec_env(cfg.eval_episodes, **cfg.env_kwargs()))
-    eval_env.seed(VALIDATION_SEED)
+    # the same validation episodes at every evaluation: the best model is picked by policy,
+    # not by how hard that evaluation's random episodes happened to be
+    eval_env = VecMonitor(make_vec_env(cfg.eval_episodes, eval_seed=VALIDATION_SEED, **cfg.env_kwargs()))
     kwargs = {**ALGO_DEFAULTS[cfg.algo], **cfg.algo_kwargs}
     algo = {"ppo": PPO, "sac": SAC}[cfg.algo]
     model = algo("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0,

@@ -10,9 +10,9 @@ import numpy as np
 
 
 @nb.njit(cache=True, inline="always")
-def _derivative(psi, u, w, u_ref, w_ref, c, a, lim):  # pragma: no cover - compiled
-    """(dx, dy, dpsi, du, dw) of eq. 1 + eq. 8 for one robot; lim = [u, w, du, dw] maxima."""
-    cs, sn = math.cos(psi), math.sin(psi)
+def _derivative(cs, sn, u, w, u_ref, w_ref, c, a, lim):  # pragma: no cover - compiled
+    """(dx, dy, du, dw) of eq. 1 + eq. 8 for one robot at heading (cos, sin) = (cs, sn);
+    dpsi = w. lim = [u, w, du, dw] maxima."""
     du = c[1] * w * w - c[2] * u + c[0] * u_ref
     dw = -c[4] * u * w - c[5] * w + c[3] * w_ref
     du = min(max(du, -lim[2]), lim[2])
@@ -21,7 +21,22 @@ def _derivative(psi, u, w, u_ref, w_ref, c, a, lim):  # pragma: no cover - compi
         du = 0.0
     if (w >= lim[1] and dw > 0.0) or (w <= -lim[1] and dw < 0.0):
         dw = 0.0
-    return u * cs - a * w * sn, u * sn + a * w * cs, w, du, dw
+    return u * cs - a * w * sn, u * sn + a * w * cs, du, dw
+
+
+@nb.njit(cache=True, inline="always")
+def _rotate(cs, sn, d):  # pragma: no cover - compiled
+    """(cos, sin) of psi + d from those of psi. For |d| < 0.1 rad (every RK4 stage at the
+    Pioneer's |w| <= 1.745 rad/s and h = 25 ms has |d| <= 0.044) the Taylor series of
+    cos d, sin d to the d^7 / d^8 term is exact to < 1e-16, and saves the trig calls that
+    dominate the step (numpy-free, but float64 sin/cos still cost ~15 ns here)."""
+    if abs(d) < 0.1:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+    else:
+        sd, cd = math.sin(d), math.cos(d)
+    return cs * cd - sn * sd, sn * cd + cs * sd
 
 
 @nb.njit(cache=True)
@@ -39,18 +54,24 @@ def rk4_inplace(state, v_ref, delta, coef, a, dt, substeps, lim):  # pragma: no 
             c = coef[i, j]
             aa = a[i, j]
             for _ in range(substeps):
-                k1 = _derivative(p, u, w, ur, wr, c, aa, lim)
-                k2 = _derivative(p + 0.5 * h * k1[2], u + 0.5 * h * k1[3], w + 0.5 * h * k1[4],
-                                 ur, wr, c, aa, lim)
-                k3 = _derivative(p + 0.5 * h * k2[2], u + 0.5 * h * k2[3], w + 0.5 * h * k2[4],
-                                 ur, wr, c, aa, lim)
-                k4 = _derivative(p + h * k3[2], u + h * k3[3], w + h * k3[4], ur, wr, c, aa, lim)
+                cs, sn = math.cos(p), math.sin(p)
+                k1 = _derivative(cs, sn, u, w, ur, wr, c, aa, lim)
+                w1 = w
+                u2, w2 = u + 0.5 * h * k1[2], w + 0.5 * h * k1[3]
+                c2, s2 = _rotate(cs, sn, 0.5 * h * w1)
+                k2 = _derivative(c2, s2, u2, w2, ur, wr, c, aa, lim)
+                u3, w3 = u + 0.5 * h * k2[2], w + 0.5 * h * k2[3]
+                c3, s3 = _rotate(cs, sn, 0.5 * h * w2)
+                k3 = _derivative(c3, s3, u3, w3, ur, wr, c, aa, lim)
+                u4, w4 = u + h * k3[2], w + h * k3[3]
+                c4, s4 = _rotate(cs, sn, h * w3)
+                k4 = _derivative(c4, s4, u4, w4, ur, wr, c, aa, lim)
                 s = h / 6.0
                 x += s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
                 y += s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-                p += s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-                u += s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-                w += s * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+                p += s * (w1 + 2.0 * w2 + 2.0 * w3 + w4)  # dpsi/dt = w at each stage
+                u += s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+                w += s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
                 u = min(max(u, -lim[0]), lim[0])
                 w = min(max(w, -lim[1]), lim[1])
             state[0, i, j], state[1, i, j] = x, y

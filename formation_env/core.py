@@ -46,10 +46,12 @@ OBS_CLIP = 10.0
 class RewardWeights:
     """Cooperative reward per step (shared by the three robots):
 
-    r = -Ts (pose ||q_err_P|| + shape ||q_err_S|| + velocity mean_i ||v_d,i - v_i||
-             + effort mean_i ||a_i||^2) - failure [terminated by collision/divergence],
+    r_i = -Ts (pose ||q_err_P|| + shape ||q_err_S|| + velocity ||v_d,i - v_i||
+               + effort ||a_i||^2) - failure [terminated by collision/divergence]
 
-    so that with velocity = effort = 0 the return is -(IAE_P + IAE_S), the paper's index.
+    for robot i: the formation terms are the team's, the velocity-tracking and effort
+    terms the robot's own (credit where it is due: each robot's compensation layer tracks
+    its own v_d). With velocity = effort = 0 the return is -(IAE_P + IAE_S), the paper's.
     """
 
     pose: float = 1.0
@@ -241,7 +243,8 @@ class FormationCore:
         return np.clip(v, -self.v_max, self.v_max)
 
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Advance all formations; returns (obs, reward (N,), terminated, truncated, info)."""
+        """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
+        terminated (N,), truncated (N,), info)."""
         a = self.check_action(action)
         v_ref = self.v_ref(a)
         self.sim.step(v_ref)
@@ -261,10 +264,11 @@ class FormationCore:
         terminated = collision | diverged
         truncated = (self.sim.step_count >= self.max_cycles) & ~terminated
         w = self.reward_weights
-        cost = w.pose * err_p + w.shape * err_s + w.effort * (a.clip(-1, 1) ** 2).sum(-1).mean(-1)
+        # formation terms shared by the team; tracking and effort terms each robot's own
+        cost = (w.pose * err_p + w.shape * err_s)[:, None] + w.effort * (a.clip(-1, 1) ** 2).sum(-1)
         if "v_err" in s:
-            cost = cost + w.velocity * np.linalg.norm(s["v_err"], axis=-1).mean(-1)
-        reward = -self.dt * cost - w.failure * terminated
+            cost = cost + w.velocity * np.linalg.norm(s["v_err"], axis=-1)
+        reward = -self.dt * cost - (w.failure * terminated)[:, None]
         info = {"collision": collision, "diverged": diverged, "t": t}
         return obs, reward, terminated, truncated, info
 

@@ -56,10 +56,12 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     Positions and velocities are measured (sensor noise per scenario).
 
     ## Rewards
-    Shared by the agents, per step of Ts = 0.1 s:
-    ``-Ts (||e_P|| + ||e_S|| + 0.1 mean ||v_d - v|| + 0.01 mean ||a||^2) - 10 [failure]``
-    (weights: :class:`formation_env.core.RewardWeights`); with the velocity and effort weights
-    at 0 the return is minus the paper's IAE_P + IAE_S.
+    Per agent i and step of Ts = 0.1 s:
+    ``-Ts (||e_P|| + ||e_S|| + 0.1 ||v_d,i - v_i|| + 0.01 ||a_i||^2) - 10 [failure]``:
+    the formation terms are shared (cooperative), velocity tracking (compensation and
+    residual layers) and effort are each robot's own (weights:
+    :class:`formation_env.core.RewardWeights`); with the velocity and effort weights at 0
+    the return is minus the paper's IAE_P + IAE_S.
 
     ## Starting State
     Robots at rest on the desired formation at t = 0, heading along the path, plus the
@@ -133,10 +135,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
             act[0, i] = a
         obs, reward, term, trunc, info = self.core.step(act)
         self._obs = obs[0]
-        r, te, tr = float(reward[0]), bool(term[0]), bool(trunc[0])
+        te, tr = bool(term[0]), bool(trunc[0])
         agents = self.agents
         observations = dict(zip(agents, self._obs, strict=True))
-        rewards = dict.fromkeys(agents, r)
+        rewards = dict(zip(agents, reward[0].tolist(), strict=True))
         terminations = dict.fromkeys(agents, te)
         truncations = dict.fromkeys(agents, tr)
         if te or tr:

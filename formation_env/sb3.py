@@ -28,11 +28,16 @@ class FormationVecEnv(VecEnv):
 
     Args:
         num_formations: formations simulated side by side.
+        eval_seed: if set, every ``reset()`` re-seeds with it, so repeated evaluations (e.g.
+            SB3's EvalCallback) see the same episodes and compare policies, not draws.
         **kwargs: FormationCore arguments (scenario, action_layer, max_cycles, ...).
     """
 
-    def __init__(self, num_formations: int, **kwargs: Any) -> None:
+    render_mode = None  # no rendering from the VecEnv (render a parallel_env instead)
+
+    def __init__(self, num_formations: int, eval_seed: int | None = None, **kwargs: Any) -> None:
         self.core = FormationCore(num_formations, **kwargs)
+        self.eval_seed = eval_seed
         d = self.core.obs_dim
         super().__init__(3 * self.core.n, spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32),
                          spaces.Box(-1.0, 1.0, (2,), np.float32))
@@ -44,7 +49,7 @@ class FormationVecEnv(VecEnv):
         return self.core.n
 
     def reset(self) -> np.ndarray:
-        seed = self._seeds[0]
+        seed = self._seeds[0] if self.eval_seed is None else self.eval_seed
         options = self._options[0] or None
         self._obs = self.core.reset(seed=seed, options=options).reshape(self.num_envs, -1)
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -62,7 +67,7 @@ class FormationVecEnv(VecEnv):
     def step_wait(self):
         obs, reward, term, trunc, info = self.core.step(self._actions)
         done = term | trunc
-        rewards = np.repeat(reward.astype(np.float32), 3)
+        rewards = reward.astype(np.float32).reshape(-1)
         dones = np.repeat(done, 3)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():

@@ -3,4 +3,5 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 . scripts/bootstrap.sh
-formation-env reproduce --json out/reproduce/table1.json --out out/reproduce "$@"
+formation-env reproduce --json out/reproduce/table1.json --out out/reproduce
+formation-env benchmark --json out/benchmark/benchmark.json --out out/benchmark

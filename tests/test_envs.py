@@ -74,7 +74,7 @@ def test_vec_env_follows_dummy_vec_env_conventions():
     assert obs.shape == (6, 29) and obs.dtype == np.float32
     for _ in range(5):
         obs, rew, done, infos = venv.step(np.zeros((6, 2), np.float32))
-        assert rew.shape == (6,) and rew[0] == rew[1] == rew[2]
+        assert rew.shape == (6,) and np.isfinite(rew).all()
     assert done.all()
     for i, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True
@@ -99,6 +99,17 @@ def test_vec_env_formation_k_equals_a_single_env_seeded_s_plus_k():
             o = env.step({f"robot_{i}": a[3 * k + i] for i in range(3)})[0]
             single.append(np.stack(list(o.values())))
         np.testing.assert_array_equal(np.stack(single), np.stack(vec_obs)[:, 3 * k:3 * k + 3])
+
+
+def test_vec_env_eval_seed_repeats_the_same_episodes():
+    venv = make_vec_env(2, scenario="train", eval_seed=5)
+    first = venv.reset()
+    for _ in range(3):
+        venv.step(np.zeros((6, 2), np.float32))
+    np.testing.assert_array_equal(venv.reset(), first)
+    plain = make_vec_env(2, scenario="train")
+    plain.seed(5)
+    assert np.array_equal(plain.reset(), first) and not np.array_equal(plain.reset(), first)
 
 
 def _ppo_params(seed):
@@ -187,6 +198,26 @@ def test_bad_input_raises_clear_errors():
         venv.step(np.zeros((2, 2)))
     with pytest.raises(ConfigError, match="unknown scenario"):
         env.reset(options={"scenario": "mars"})
+
+
+def test_reward_is_the_negative_iae_when_only_formation_terms_count():
+    from formation_env.core import RewardWeights
+
+    weights = RewardWeights(velocity=0.0, effort=0.0)
+    env = formation_env.parallel_env(action_layer="residual", reward=weights)
+    env.reset(seed=0)
+    total = np.zeros(3)
+    while env.agents:
+        _, rewards, _, _, infos = env.step({a: np.full(2, 0.3) for a in env.agents})
+        r = np.array([rewards[a] for a in sorted(rewards)])
+        assert r[0] == r[1] == r[2]  # formation terms are shared
+        total += r
+    m = infos["robot_0"]["episode_metrics"]
+    np.testing.assert_allclose(total, -(m["IAE_P"] + m["IAE_S"]), rtol=1e-12)
+    env = formation_env.parallel_env(action_layer="residual")  # default: own tracking terms
+    env.reset(seed=0)
+    _, rewards, _, _, _ = env.step({"robot_0": np.zeros(2), "robot_1": np.ones(2), "robot_2": -np.ones(2)})
+    assert len(set(rewards.values())) == 3
 
 
 def test_reset_option_switches_scenario():

@@ -32,9 +32,10 @@ def rollout(n, seed, steps=40, offset=0):
     return np.stack(out, 1), sim
 
 
-def test_formation_k_is_bit_identical_whatever_the_batch_size():
-    big, sim_big = rollout(64, seed=7)
-    for k in (0, 1, 17, 63):
+@pytest.mark.parametrize("n", [64, 300])
+def test_formation_k_is_bit_identical_whatever_the_batch_size(n):
+    big, sim_big = rollout(n, seed=7)
+    for k in (0, 1, 17, n - 1):
         small, sim_small = rollout(1, seed=7 + k, offset=k)
         np.testing.assert_array_equal(big[k], small[0])
         np.testing.assert_array_equal(sim_big.theta[k], sim_small.theta[0])
