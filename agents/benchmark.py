@@ -57,7 +57,7 @@ def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int =
             runs = rollout(method, sc, num_seeds, seed0, record=(sc == "paper"))
             rows.append(summarise(name, sc, runs))
             if sc == "paper":
-                paths[name] = (runs["path"], runs["desired"])
+                paths[name] = (runs["path"], runs["desired"], runs["q_err"])
     return rows, paths
 
 
@@ -110,13 +110,28 @@ def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
         fig.savefig(files[-1], dpi=110, bbox_inches="tight")
         plt.close(fig)
     fig, axes = plt.subplots(1, len(paths), figsize=(4 * len(paths), 3.5), sharey=True)
-    for ax, (meth, (path, desired)) in zip(np.atleast_1d(axes), paths.items(), strict=True):
+    for ax, (meth, (path, desired, _)) in zip(np.atleast_1d(axes), paths.items(), strict=True):
         ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=2, label="desired")
         ax.plot(path[:, 0], path[:, 1], lw=1, label="centroid")
         ax.set_title(meth, fontsize=9)
         ax.set_aspect("equal")
     np.atleast_1d(axes)[0].legend(fontsize=7)
     files.append(out / "trajectories_paper.png")
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    for meth, (_, _, err) in paths.items():
+        t = 0.1 * np.arange(len(err))
+        axes[0].plot(t, np.linalg.norm(err[:, :3], axis=1), lw=1, label=meth)
+        axes[1].plot(t, np.linalg.norm(err[:, 3:], axis=1), lw=1, label=meth)
+    axes[0].set_ylabel("||e_P||")
+    axes[1].set_ylabel("||e_S||")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("paper scenario: formation pose and shape error norms", fontsize=10)
+    axes[0].legend(fontsize=8, ncol=5)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    files.append(out / "errors_paper.png")
     fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     return files

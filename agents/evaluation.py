@@ -66,7 +66,8 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     """Per-seed metrics (arrays (num_seeds,)) of one method on one scenario.
 
     Returns METRICS arrays, ``failure`` (bool array: collision or divergence), and with
-    ``record`` the centroid path of formation 0 (``path``: (K, 2)) and its desired one.
+    ``record`` the centroid path of formation 0 (``path``: (K, 2)), its desired one and its
+    formation errors (``q_err``: (K, 6)).
     """
     venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
     venv.seed(seed0)
@@ -75,11 +76,12 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     done_once = np.zeros(n, bool)
     out: dict[str, np.ndarray] = {m: np.zeros(n) for m in METRICS}
     failure = np.zeros(n, bool)
-    path, desired = [], []
+    path, desired, errors = [], [], []
     while not done_once.all():
         if record and not done_once[0]:
             path.append(venv.core.signals["q"][0, :2].copy())
             desired.append(venv.core.signals["q_des"][0, :2].copy())
+            errors.append(venv.core.signals["q_err"][0].copy())
         obs, _, dones, infos = venv.step(method.act(obs))
         for k in np.flatnonzero(dones[::3] & ~done_once):
             info = infos[3 * k]
@@ -90,4 +92,5 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     result: dict[str, Any] = {**out, "failure": failure}
     if record:
         result["path"], result["desired"] = np.array(path), np.array(desired)
+        result["q_err"] = np.array(errors)
     return result

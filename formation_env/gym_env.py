@@ -21,8 +21,9 @@ class FormationGymEnv(RenderMixin, gym.Env):
     Observation: the three robots' observations concatenated, ``Box(-10, 10, (3 D,), float32)``
     (robot 0 first; layout and scaling as in the PettingZoo env's docstring). Action:
     ``Box(-1, 1, (6,), float32)`` = [u0, w0, u1, w1, u2, w2] normalised, mapped as there.
-    Reward: the sum of the three robots' rewards. Starting state, episode end and arguments: as the PettingZoo env; ``info`` holds
-    ``episode_metrics`` (IAE/ITAE of P_F and S_F) at the end of an episode.
+    Reward: the sum of the three robots' rewards. Starting state, episode end and
+    arguments: as the PettingZoo env; ``info`` holds ``episode_metrics`` (IAE/ITAE of P_F
+    and S_F) at the end of an episode.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
