@@ -18,9 +18,10 @@ All functions are batched over any leading axes. betaF is computed as
 pi, where arccos loses precision and its argument can leave [-1, 1] by round-off.
 
 Degenerate formations (coincident or collinear robots, or a desired shape that is not a
-triangle) raise :class:`DegenerateFormationError` when ``check=True`` (default); with
-``check=False`` the functions return finite values (denominators clamped) and the caller
-uses :func:`degenerate_mask` to flag the bad entries.
+triangle) raise :class:`DegenerateFormationError` when ``check=True`` (default), as do bad
+shapes and NaN/inf (InputError). ``check=False`` is the internal hot path: no input checks
+(the caller passes finite float arrays of shape (..., 6)), finite outputs for degenerate
+input (denominators clamped); :func:`degenerate_mask` flags the bad entries.
 """
 
 from __future__ import annotations
@@ -54,13 +55,17 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _positions(x: object) -> np.ndarray:
+def _positions(x: object, validate: bool = True) -> np.ndarray:
+    if not validate:  # internal hot paths (check=False): the caller guarantees (..., 6) floats
+        return x  # type: ignore[return-value]
     arr = as_finite_array(x, "x (robot positions)")
     check_trailing_shape(arr, (6,), "x (robot positions)")
     return arr
 
 
-def _pose_shape(q: object) -> np.ndarray:
+def _pose_shape(q: object, validate: bool = True) -> np.ndarray:
+    if not validate:
+        return q  # type: ignore[return-value]
     arr = as_finite_array(q, "q (formation pose and shape)")
     check_trailing_shape(arr, (6,), "q (formation pose and shape)")
     return arr
@@ -129,7 +134,7 @@ def forward(x: object, *, check: bool = True) -> np.ndarray:
     Returns:
         q: (..., 6) = [xF, yF (m), psiF (rad, in [-pi, pi)), pF, qF (m), betaF (rad, [0, pi])].
     """
-    x = _positions(x)
+    x = _positions(x, check)
     if check:
         _raise_if(degenerate_mask(x), "coincident or collinear robots")
     d2x, d2y, d3x, d3y, cross, dot = _sides(x)
@@ -153,7 +158,7 @@ def jacobian(x: object, *, check: bool = True) -> np.ndarray:
     Returns:
         (..., 6, 6); row order q = [xF yF psiF pF qF betaF], columns x = [x1 y1 x2 y2 x3 y3].
     """
-    x = _positions(x)
+    x = _positions(x, check)
     if check:
         _raise_if(degenerate_mask(x), "coincident or collinear robots")
     d2x, d2y, d3x, d3y, cross, dot = _sides(x)
@@ -222,7 +227,7 @@ def inverse(q: object, *, check: bool = True) -> np.ndarray:
     Returns:
         x: (..., 6) robot positions [m], R1 -> R2 -> R3 counter-clockwise.
     """
-    q = _pose_shape(q)
+    q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
     lx, ly = _local_points(_local_shape(q))
@@ -242,7 +247,7 @@ def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
     Returns:
         (..., 6, 6); rows x = [x1 y1 x2 y2 x3 y3], columns q = [xF yF psiF pF qF betaF].
     """
-    q = _pose_shape(q)
+    q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
     s = _local_shape(q)

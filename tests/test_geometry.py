@@ -51,7 +51,9 @@ def test_inverse_matches_eq5_and_round_trips(q):
     back = g.forward(x)
     np.testing.assert_allclose(back[[0, 1, 3, 4, 5]], q[[0, 1, 3, 4, 5]], atol=1e-9)
     assert abs(g.wrap_angle(back[2] - q[2])) < 1e-9
-    np.testing.assert_allclose(g.forward(x), eq34_literal(x), atol=1e-8)
+    ours, literal = g.forward(x), eq34_literal(x)
+    np.testing.assert_allclose(ours[[0, 1, 3, 4, 5]], literal[[0, 1, 3, 4, 5]], atol=1e-8)
+    assert abs(g.wrap_angle(ours[2] - literal[2])) < 1e-8  # +-pi are the same heading
 
 
 @settings(max_examples=200, deadline=None)
