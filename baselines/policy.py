@@ -3,7 +3,7 @@
 It acts at the ``velocity`` action layer: it reads the measured state the env exposes
 (``core.signals``: the same float64 measurements the observations are made from), runs
 planning -> control layer -> conversion -> compensation, and returns normalised actions
-a = v_ref / [u_max, w_max]. Through ``parallel_env(action_layer="velocity")`` it produces
+a = v_ref / ref_max. Through ``parallel_env(action_layer="velocity")`` it produces
 the trajectory of ``formation-env reproduce`` (tests/test_envs.py checks it).
 """
 
@@ -46,7 +46,7 @@ class BaselinePolicy:
         """(N, 3, 2) normalised actions for the core's current measurements."""
         s = self.core.signals
         v_ref = self.controller(s["t"], s["pose"], s["velocity"])
-        return v_ref / self.core.v_max
+        return v_ref / self.core.ref_max
 
     def parallel_actions(self) -> dict[str, np.ndarray]:
         """Actions as the PettingZoo dict for an N = 1 env."""

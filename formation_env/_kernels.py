@@ -40,17 +40,17 @@ def _rotate(cs, sn, d):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def rk4_inplace(state, v_ref, delta, coef, a, dt, substeps, lim):  # pragma: no cover - compiled
+def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim):  # pragma: no cover
     """Advance ``state`` (5, N, 3) in place by dt with ``substeps`` RK4 steps (ZOH input)."""
     h = dt / substeps
     for i in range(state.shape[1]):
         for j in range(state.shape[2]):
             x, y, p = state[0, i, j], state[1, i, j], state[2, i, j]
             u, w = state[3, i, j], state[4, i, j]
-            # the servo accepts references within the velocity limits only; then eq. 8:
+            # the servo accepts references up to ref_max only; then eq. 8:
             # H dv/dt + C v + F v + Delta = v_ref
-            ur = min(max(v_ref[i, j, 0], -lim[0]), lim[0]) - delta[i, j, 0]
-            wr = min(max(v_ref[i, j, 1], -lim[1]), lim[1]) - delta[i, j, 1]
+            ur = min(max(v_ref[i, j, 0], -ref_max[i, j, 0]), ref_max[i, j, 0]) - delta[i, j, 0]
+            wr = min(max(v_ref[i, j, 1], -ref_max[i, j, 1]), ref_max[i, j, 1]) - delta[i, j, 1]
             c = coef[i, j]
             aa = a[i, j]
             for _ in range(substeps):
@@ -82,5 +82,5 @@ def rk4_inplace(state, v_ref, delta, coef, a, dt, substeps, lim):  # pragma: no 
 def warm_up() -> None:
     """Compile (or load from cache) the kernel once."""
     z = np.zeros((5, 1, 3))
-    rk4_inplace(z, np.zeros((1, 3, 2)), np.zeros((1, 3, 2)), np.ones((1, 3, 6)),
+    rk4_inplace(z, np.zeros((1, 3, 2)), np.ones((1, 3, 2)), np.zeros((1, 3, 2)), np.ones((1, 3, 6)),
                 np.ones((1, 3)), 0.1, 1, np.full(4, np.inf))

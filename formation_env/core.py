@@ -8,12 +8,13 @@ from ``baselines``, so ``import formation_env`` does not pull them in).
 
 Where the agent acts (``action_layer``), per robot, with a normalised action a in [-1, 1]^2:
 
-* ``velocity``: v_ref = a * [u_max, w_max] (the robot layer's input).
+* ``velocity``: v_ref = a * ref_max (the robot layer's input; ref_max = [u_max th4,
+  w_max th6] per robot, ~[0.75 m/s, 1.88 rad/s] for the Pioneer).
 * ``compensation``: same mapping; the agent replaces the compensation layer and observes
   v_d, v_d_dot, v and the velocity error.
 * ``residual``: v_ref = v_ref_base + a * residual_scale, v_ref_base from the baseline
   compensator (adaptive by default); a = 0 gives the baseline exactly.
-v_ref is then clipped to the actuator's velocity limits (the servo accepts no more).
+v_ref is then clipped to +-ref_max (the servo accepts no more).
 """
 
 from __future__ import annotations
@@ -120,7 +121,8 @@ class FormationCore:
         self.collision_distance = float(collision_distance)
         self.divergence_error = float(divergence_error)
         lim = self.robot.limits
-        self.v_max = np.array([lim.u_max, lim.w_max])
+        self.v_max = np.array([lim.u_max, lim.w_max])  # observation scale of velocities
+        self.ref_max = self.robot.ref_max  # (3, 2) action scale and clip of v_ref
         self.acc_scale = np.where(np.isfinite([lim.du_max, lim.dw_max]), [lim.du_max, lim.dw_max], 1.0)
         self.residual_scale = np.asarray(residual_scale, dtype=np.float64)
         if self.residual_scale.shape != (2,) or np.any(self.residual_scale <= 0):
@@ -239,8 +241,8 @@ class FormationCore:
         if self.action_layer == "residual":
             v = self.signals["v_ref_base"] + a * self.residual_scale
         else:
-            v = a * self.v_max
-        return np.clip(v, -self.v_max, self.v_max)
+            v = a * self.ref_max
+        return np.clip(v, -self.ref_max, self.ref_max)
 
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
@@ -332,7 +334,7 @@ class FormationCore:
         if self.action_layer != "velocity":
             parts += [s["v_d"] / self.v_max, s["v_d_dot"] / self.acc_scale, s["v_err"] / self.v_max]
         if self.action_layer == "residual":
-            parts.append(s["v_ref_base"] / self.v_max)
+            parts.append(s["v_ref_base"] / self.ref_max)
         obs = np.concatenate(parts, axis=-1)
         return np.clip(obs, -OBS_CLIP, OBS_CLIP).astype(np.float32)
 

@@ -9,10 +9,10 @@ solved for dv/dt:
     du/dt = (th3 w^2 - th4 u + u_ref - Delta_u) / th1
     dw/dt = (-th5 u w - th6 w + w_ref - Delta_w) / th2
 
-Actuator limits: the servo clips the references to the velocity bounds (as the Pioneer's
-firmware does), the accelerations are clipped, and the velocities are kept inside their
-bounds (an acceleration pushing a velocity past its bound is zeroed, then the state is
-clipped).
+Actuator limits: the servo clips the references to ref_max = [u_max th4, w_max th6] (the
+references that hold the top speeds; see RobotParams.ref_max), the accelerations are
+clipped, and the velocities are kept inside their bounds (an acceleration pushing a
+velocity past its bound is zeroed, then the state is clipped).
 
 The integrator is one numba kernel looping over formations and robots: at N = 1 a numpy
 version spends ~99% of its time in ~400 small-array calls per step, at large N it spends
@@ -39,6 +39,7 @@ def coefficients(theta: np.ndarray) -> np.ndarray:
 def rk4_step(
     state: np.ndarray,
     v_ref: np.ndarray,
+    ref_max: np.ndarray,
     delta: np.ndarray,
     coef: np.ndarray,
     a: np.ndarray,
@@ -52,6 +53,7 @@ def rk4_step(
         state: (5, N, 3) float64 C-contiguous components [x, y, psi, u, w]; psi comes back
             wrapped to [-pi, pi) (it is continuous inside the step).
         v_ref: (N, 3, 2) references [u_ref, w_ref], held over the step.
+        ref_max: (N, 3, 2) servo limits on |u_ref|, |w_ref| (inf: none); see RobotParams.ref_max.
         delta: (N, 3, 2) additive uncertainty Delta of eq. 8.
         coef: (N, 3, 6) from :func:`coefficients`.
         a: (N, 3) point-of-interest offsets [m].
@@ -59,4 +61,4 @@ def rk4_step(
     """
     from formation_env._kernels import rk4_inplace
 
-    rk4_inplace(state, v_ref, delta, coef, a, float(dt), int(substeps), limits)
+    rk4_inplace(state, v_ref, ref_max, delta, coef, a, float(dt), int(substeps), limits)

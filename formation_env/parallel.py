@@ -31,7 +31,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
 
     ## Action Space
     Per agent ``Box(-1, 1, (2,), float32)``: normalised [u, w]. "velocity" and
-    "compensation": v_ref = a * [u_max, w_max] = a * [0.75 m/s, 1.745 rad/s];
+    "compensation": v_ref = a * ref_max, ref_max = [u_max th4, w_max th6] = [0.747 m/s,
+    1.879 rad/s] for the default Pioneer (the references that hold its top speeds);
     "residual": v_ref = v_ref_base + a * residual_scale (default [0.2 m/s, 0.5 rad/s]).
     Out-of-range actions are clipped; wrong shapes and NaN/inf raise InputError.
 
@@ -51,7 +52,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     | 23-24 | v_d, the control layer's desired velocity (compensation, residual) | / [u_max, w_max] |
     | 25-26 | v_d_dot (backward difference) | / [0.3 m/s^2, 1.745 rad/s^2] |
     | 27-28 | velocity error v_d - v | / [u_max, w_max] |
-    | 29-30 | baseline compensator's v_ref (residual only) | / [u_max, w_max] |
+    | 29-30 | baseline compensator's v_ref (residual only) | / ref_max |
 
     Positions and velocities are measured (sensor noise per scenario).
 

@@ -144,6 +144,17 @@ class RobotParams:
         object.__setattr__(self, "theta", theta)
         object.__setattr__(self, "a", a)
 
+    @property
+    def ref_max(self) -> np.ndarray:
+        """(3, 2) largest references [u_ref, w_ref] each robot's servo accepts: the ones that
+        hold the top speeds in steady state, [u_max th4, w_max th6] (eq. 8 at rest with the
+        other velocity 0). For the Pioneers th4, th6 ~= 1, so about [0.75 m/s, 1.8 rad/s];
+        for a robot whose references are not in velocity units (RobuLAB-10, th4 = 6.48) the
+        range scales with it."""
+        gain = np.abs(self.theta[:, [3, 5]])
+        gain = np.where(gain > 0, gain, 1.0)  # a zero th4/th6 would accept no reference at all
+        return np.array([self.limits.u_max, self.limits.w_max]) * gain
+
     @classmethod
     def from_presets(
         cls,

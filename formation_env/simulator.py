@@ -135,6 +135,7 @@ class BatchSimulator:
         n = self.num_formations
         self._state = np.zeros((5, n, 3))
         self._a = np.ascontiguousarray(np.broadcast_to(self.robot.a, (n, 3)))
+        self._ref_max = np.ascontiguousarray(np.broadcast_to(self.robot.ref_max, (n, 3, 2)))
         self._ep = _Episode(
             seed=np.zeros(n, np.uint64),
             episode=np.zeros(n, np.uint64),
@@ -308,8 +309,8 @@ class BatchSimulator:
             ep.theta[np.ix_(sel, range(3), PAYLOAD_THETA_INDICES)] *= ep.payload_factor[sel, None, None]
             self._refresh_coefficients()
         total = ep.delta if delta is None else ep.delta + as_finite_array(delta, "delta")
-        rk4_step(self._state, v_ref, total, self._coef, self._a, self.dt, self.substeps,
-                 self._limits)
+        rk4_step(self._state, v_ref, self._ref_max, total, self._coef, self._a, self.dt,
+                 self.substeps, self._limits)
         ep.step += 1
 
     @property

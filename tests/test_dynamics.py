@@ -69,7 +69,8 @@ def test_rk4_is_fourth_order():
 
     def solve(sub):
         s = s0.copy()
-        rk4_step(s, v_ref, delta, coef, np.full((1, 3), 0.2), 2.0, sub, np.full(4, np.inf))
+        rk4_step(s, v_ref, np.full((1, 3, 2), np.inf), delta, coef, np.full((1, 3), 0.2), 2.0, sub,
+                 np.full(4, np.inf))
         return s
 
     exact = solve(4096)
