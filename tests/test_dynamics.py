@@ -135,3 +135,18 @@ def test_bad_limits_raise():
         ActuatorLimits(u_max=-1)
     with pytest.raises(ConfigError, match="dw_max"):
         ActuatorLimits(dw_max=float("nan"))
+
+
+def test_servo_accepts_references_up_to_the_ones_holding_top_speed():
+    # RobuLAB-10: th4 = 6.48, so holding 0.5 m/s takes u_ref = 3.24 (> u_max): accepted
+    robot = RobotParams.from_presets("robulab10")
+    np.testing.assert_allclose(robot.ref_max[:, 0], 0.75 * 6.48)
+    sim = BatchSimulator(1, robot)
+    sim.reset(np.zeros((3, 3)), seed=0)
+    run(sim, np.tile([6.48 * 0.5, 0.0], (1, 3, 1)), 600)
+    np.testing.assert_allclose(sim.velocity[0, :, 0], 0.5, rtol=1e-6)
+    # Pioneer: a 5 m/s reference is clipped to u_max th4, which settles at u_max exactly
+    sim = BatchSimulator(1, RobotParams())
+    sim.reset(np.zeros((3, 3)), seed=0)
+    run(sim, np.tile([5.0, 0.0], (1, 3, 1)), 200)
+    np.testing.assert_allclose(sim.velocity[0, :, 0], 0.75, rtol=1e-6)
