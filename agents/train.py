@@ -47,7 +47,10 @@ class TrainConfig:
     eval_episodes: int = 8  # formations per evaluation
     checkpoints: int = 4
     torch_threads: int = 1
-    reward: dict[str, float] = field(default_factory=dict)  # RewardWeights overrides
+    # RewardWeights overrides. Default: velocity tracking weighted 1.0 (not the env's 0.1):
+    # the compensation layer's job is tracking v_d, and with 0.1 a 3M-step residual run
+    # did not beat its untrained start on the validation seeds (7.675 vs 7.668 IAE_P+IAE_S).
+    reward: dict[str, float] = field(default_factory=lambda: {"velocity": 1.0})
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def env_kwargs(self) -> dict[str, Any]:
@@ -60,16 +63,17 @@ class TrainConfig:
         return kw
 
 
-#: Defaults per algorithm. PPO: SB3 defaults except a small initial std (log_std -1.6, std
-#: 0.2) so that the untrained residual starts near the base controller (residual policy
-#: learning starts from the base) and 2 x 64 tanh layers.
+#: Defaults per algorithm. PPO: a small initial std (log_std -1, std 0.37 of the action
+#: range) so that the untrained residual starts near the base controller (residual policy
+#: learning starts from the base; SB3 already initialises the mean head near 0), gamma 0.95
+#: (a 2 s horizon for a velocity-tracking layer), 2 x 64 tanh layers.
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 256, "batch_size": 1536, "n_epochs": 5, "learning_rate": 3e-4,
-            "gamma": 0.98, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-            "policy_kwargs": {"log_std_init": -1.6, "net_arch": [64, 64]}},
-    "sac": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.98,
+            "gamma": 0.95, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+            "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64, 64]}},
+    "sac": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.95,
             "train_freq": 1, "gradient_steps": 1, "learning_starts": 5_000,
-            "policy_kwargs": {"log_std_init": -1.6, "net_arch": [64, 64]}},
+            "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64, 64]}},
 }
 
 
@@ -136,8 +140,13 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     best = out / "best_model.zip"
     if not best.exists():
         model.save(best)
-    meta = sidecar(cfg, command or [], {"train_minutes": round(minutes, 2),
-                                        "best_mean_reward": float(callbacks[0].best_mean_reward)})
+    meta = sidecar(cfg, command or [], {
+        "train_minutes": round(minutes, 2),
+        "best_mean_reward": float(callbacks[0].best_mean_reward),
+        # the defaults as they were for this run, so the record survives a change of defaults
+        "resolved": {"algo_kwargs": kwargs,
+                     "reward": dataclasses.asdict(cfg.env_kwargs()["reward"])},
+    })
     (out / "best_model.json").write_text(json.dumps(meta, indent=2))
     return best
 
