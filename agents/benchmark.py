@@ -10,8 +10,9 @@ policies shipped in ``agents/policies`` (made by ``formation-env train``, comman
 sidecars). Scenarios: the paper's; theta +-40 %; a payload mid-run; sensor noise; a
 trajectory family unseen in training. Seeds 10**6 + k (training and validation never use
 them). Metrics per run: IAE/ITAE of P_F and S_F, RMSE, failure (collision/divergence),
-control effort; summarised as mean and 95 % t-interval over seeds, and the mean of the
-worst 10 % of runs.
+control effort; summarised as mean and 95 % t-interval over seeds, the mean of the worst
+10 % of runs, and the paired difference to adaptive compensation (same seeds) with its
+95 % interval.
 """
 
 from __future__ import annotations
@@ -48,29 +49,46 @@ def summarise(method: str, scenario: str, runs: dict) -> dict:
 
 
 def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int = 20,
-                  seed0: int = TEST_SEED0) -> tuple[list[dict], dict]:
-    """Rows for every (method, scenario) and the paper-scenario paths of formation 0."""
-    rows, paths = [], {}
+                  seed0: int = TEST_SEED0, reference: str = "adaptive") -> tuple[list[dict], dict]:
+    """Rows for every (method, scenario) and the paper-scenario paths of formation 0.
+
+    With ``reference`` among the methods, each row also gets ``vs_<reference>``: the
+    per-seed paired difference (method - reference) of IAE_P and IAE_S, mean and 95 %
+    interval (every method runs the same seeds, so the pairing removes the seed-to-seed
+    spread that dominates the unpaired intervals)."""
+    rows, paths, per_seed = [], {}, {}
     for name, spec in methods.items():
         method = load_method(spec, name)
         for sc in scenarios:
             runs = rollout(method, sc, num_seeds, seed0, record=(sc == "paper"))
             rows.append(summarise(name, sc, runs))
+            per_seed[(name, sc)] = runs
             if sc == "paper":
                 paths[name] = (runs["path"], runs["desired"], runs["q_err"])
+    if reference in methods:
+        for row in rows:
+            ref = per_seed[(reference, row["scenario"])]
+            own = per_seed[(row["method"], row["scenario"])]
+            row[f"vs_{reference}"] = {
+                m: dict(zip(("mean", "ci95"), mean_ci95(own[m] - ref[m]), strict=True))
+                for m in ("IAE_P", "IAE_S")}
     return rows, paths
 
 
 def markdown(rows: list[dict]) -> str:
+    paired = "vs_adaptive" in rows[0]
     head = ("| scenario | method | " + " | ".join(TABLE_METRICS)
-            + " | RMSE_P | worst10 IAE_P | failure | effort |")
+            + " | RMSE_P | worst10 IAE_P | failure | effort |"
+            + (" IAE_P - adaptive | IAE_S - adaptive |" if paired else ""))
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     order = {s: i for i, s in enumerate(SCENARIOS)}
     for r in sorted(rows, key=lambda r: order.get(r["scenario"], len(order))):
         cells = [f"{r[m]['mean']:.3g} ± {r[m]['ci95']:.2g}" for m in TABLE_METRICS]
         lines.append(f"| {r['scenario']} | {r['method']} | " + " | ".join(cells)
                      + f" | {r['RMSE_P']['mean']:.3g} | {r['worst10']['IAE_P']:.3g} | "
-                     f"{r['failure_rate']:.0%} | {r['effort']['mean']:.3g} |")
+                     f"{r['failure_rate']:.0%} | {r['effort']['mean']:.3g} |"
+                     + ("".join(f" {r['vs_adaptive'][m]['mean']:+.3f} ± {r['vs_adaptive'][m]['ci95']:.3f} |"
+                                for m in ("IAE_P", "IAE_S")) if paired else ""))
     return "\n".join(lines)
 
 

@@ -83,3 +83,13 @@ def test_shipped_policies_load_and_act(name):
     a = rollout(method, "test_noise", num_seeds=2)
     b = rollout(method, "test_noise", num_seeds=2)
     np.testing.assert_array_equal(a["IAE_P"], b["IAE_P"])
+
+
+def test_benchmark_paired_differences_against_adaptive():
+    from agents.benchmark import run_benchmark
+
+    rows, _ = run_benchmark({"none": "none", "adaptive": "adaptive"}, ("test_theta",), num_seeds=3)
+    by = {r["method"]: r for r in rows}
+    assert by["adaptive"]["vs_adaptive"]["IAE_P"] == {"mean": 0.0, "ci95": 0.0}
+    diff = by["none"]["vs_adaptive"]["IAE_P"]["mean"]
+    assert diff == pytest.approx(by["none"]["IAE_P"]["mean"] - by["adaptive"]["IAE_P"]["mean"])
