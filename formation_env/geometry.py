@@ -195,18 +195,21 @@ def jacobian(x: object, *, check: bool = True) -> np.ndarray:
     return J
 
 
-def _local_shape(q: np.ndarray) -> dict[str, np.ndarray]:
-    """Median length m = 2 hF, alpha and their partials w.r.t. (pF, qF, betaF) (eq. 5)."""
+def _local_shape(q: np.ndarray, partials: bool = False) -> dict[str, np.ndarray]:
+    """Median length m = 2 hF and alpha (eq. 5); with ``partials`` also their derivatives
+    w.r.t. (pF, qF, betaF) (only J^-1 needs them)."""
     p, qq, beta = q[..., 3], q[..., 4], q[..., 5]
     cb, sb = np.cos(beta), np.sin(beta)
     A, B = p + qq * cb, qq * sb  # d2 + d3 in a frame with d2 along its first axis
     m = np.maximum(np.hypot(A, B), MIN_DISTANCE)  # = 2 hF
     alpha = np.arctan2(B, A)  # angle R2^R1M, equals eq. 5's arccos form
-    dA = np.stack([np.ones_like(p), cb, -qq * sb], axis=-1)  # d/d(p, q, beta)
-    dB = np.stack([np.zeros_like(p), sb, qq * cb], axis=-1)
-    dm = (A[..., None] * dA + B[..., None] * dB) / m[..., None]
-    dalpha = (A[..., None] * dB - B[..., None] * dA) / (m**2)[..., None]
-    return {"p": p, "q": qq, "beta": beta, "m": m, "alpha": alpha, "dm": dm, "dalpha": dalpha}
+    out = {"p": p, "q": qq, "beta": beta, "m": m, "alpha": alpha}
+    if partials:
+        dA = np.stack([np.ones_like(p), cb, -qq * sb], axis=-1)  # d/d(p, q, beta)
+        dB = np.stack([np.zeros_like(p), sb, qq * cb], axis=-1)
+        out["dm"] = (A[..., None] * dA + B[..., None] * dB) / m[..., None]
+        out["dalpha"] = (A[..., None] * dB - B[..., None] * dA) / (m**2)[..., None]
+    return out
 
 
 def _local_points(s: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +253,7 @@ def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
     q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
-    s = _local_shape(q)
+    s = _local_shape(q, partials=True)
     lx, ly = _local_points(s)
     p, qq, beta, alpha = s["p"], s["q"], s["beta"], s["alpha"]
     dm, da = s["dm"], s["dalpha"]  # (..., 3) partials w.r.t. (p, q, beta)
