@@ -135,6 +135,11 @@ class FormationCore:
         self._plan = None
         self._prev_action = np.zeros((self.n, 3, 2))
         self.signals: dict[str, np.ndarray] = {}
+        # running episode indexes of each formation (see episode_metrics)
+        self._iae = np.zeros((self.n, 2))  # sum Ts ||e|| of P_F and S_F
+        self._itae = np.zeros((self.n, 2))  # sum t Ts ||e||
+        self._sse = np.zeros((self.n, 2))  # sum Ts ||e||^2
+        self._effort = np.zeros(self.n)  # sum Ts mean_i ||v_ref_i||^2
 
     # ------------------------------------------------------------------ construction
     def _resolve_max_cycles(self) -> int:
@@ -210,19 +215,9 @@ class FormationCore:
         self._prev_action[idx] = 0.0
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
-        self._episode_stats_reset(idx)
+        for stat in (self._iae, self._itae, self._sse, self._effort):
+            stat[idx] = 0.0
         return self._observe()
-
-    def _episode_stats_reset(self, idx: np.ndarray) -> None:
-        if not hasattr(self, "_iae"):
-            self._iae = np.zeros((self.n, 2))  # sum Ts ||e|| of P_F and S_F
-            self._itae = np.zeros((self.n, 2))  # sum t Ts ||e||
-            self._sse = np.zeros((self.n, 2))  # sum Ts ||e||^2
-            self._effort = np.zeros(self.n)  # sum Ts mean_i ||v_ref_i||^2
-        self._iae[idx] = 0.0
-        self._itae[idx] = 0.0
-        self._sse[idx] = 0.0
-        self._effort[idx] = 0.0
 
     # ------------------------------------------------------------------ step
     def check_action(self, action: object) -> np.ndarray:
