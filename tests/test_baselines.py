@@ -186,3 +186,13 @@ def test_import_formation_env_pulls_neither_torch_nor_baselines():
     code = "import sys, baselines.reproduce; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_cli_lists_commands_and_rejects_unknown_ones(capsys):
+    from formation_env.cli import main
+
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert all(c in out for c in ("reproduce", "train", "evaluate", "benchmark"))
+    assert main(["fly"]) == 2
+    assert "unknown command 'fly'" in capsys.readouterr().err
