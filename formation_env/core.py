@@ -62,8 +62,7 @@ class RewardWeights:
     failure: float = 10.0
 
 
-def _one_hot() -> np.ndarray:
-    return np.eye(3, dtype=np.float64)
+_ONE_HOT = np.eye(3)  # robot index features, row i for robot i
 
 
 class FormationCore:
@@ -135,6 +134,7 @@ class FormationCore:
         self._plan = None
         self._prev_action = np.zeros((self.n, 3, 2))
         self.signals: dict[str, np.ndarray] = {}
+        self._obs_buf = np.zeros((self.n, 3, self.obs_dim))
         # running episode indexes of each formation (see episode_metrics)
         self._iae = np.zeros((self.n, 2))  # sum Ts ||e|| of P_F and S_F
         self._itae = np.zeros((self.n, 2))  # sum t Ts ||e||
@@ -252,9 +252,10 @@ class FormationCore:
         err_p = np.linalg.norm(s["q_err"][:, :3], axis=-1)
         err_s = np.linalg.norm(s["q_err"][:, 3:], axis=-1)
         t = self.sim.t
-        self._iae += self.dt * np.stack([err_p, err_s], -1)
-        self._itae += self.dt * t[:, None] * np.stack([err_p, err_s], -1)
-        self._sse += self.dt * np.stack([err_p**2, err_s**2], -1)
+        err = np.stack([err_p, err_s], -1)
+        self._iae += self.dt * err
+        self._itae += self.dt * t[:, None] * err
+        self._sse += self.dt * err**2
         self._effort += self.dt * (v_ref**2).sum(-1).mean(-1)
         collision = self._min_distance() < self.collision_distance
         diverged = diverged | (err_p + err_s > self.divergence_error) | s["degenerate"]
@@ -309,29 +310,31 @@ class FormationCore:
         return self._build_obs(s)
 
     def _build_obs(self, s: dict[str, np.ndarray]) -> np.ndarray:
-        n = self.n
+        """(N, 3, obs_dim) float32, layout in the PettingZoo env's docstring. Written into
+        one buffer slice by slice (broadcast on assignment): fewer small-array calls at N = 1."""
         pose = s["pose"]
-        x_des = geometry.inverse(s["q_des"], check=False).reshape(n, 3, 2)
+        out = self._obs_buf
+        x_des = geometry.inverse(s["q_des"], check=False).reshape(self.n, 3, 2)
         heading = pose[..., 2]
         c, sn = np.cos(heading), np.sin(heading)
-        d = x_des - pose[..., :2]
-        body = np.stack([c * d[..., 0] + sn * d[..., 1], -sn * d[..., 0] + c * d[..., 1]], -1)
+        dx, dy = x_des[..., 0] - pose[..., 0], x_des[..., 1] - pose[..., 1]
         dpsi = (np.pi / 2 - s["q_des"][:, 2])[:, None] - heading
-        parts = [
-            np.broadcast_to((s["q_err"] / _ERR_SCALE)[:, None, :], (n, 3, 6)),
-            np.broadcast_to((s["q_des_dot"] / _QDOT_SCALE)[:, None, :], (n, 3, 6)),
-            body,
-            np.stack([np.sin(dpsi), np.cos(dpsi)], -1),
-            s["velocity"] / self.v_max,
-            np.broadcast_to(_one_hot(), (n, 3, 3)),
-            self._prev_action,
-        ]
+        out[..., 0:6] = (s["q_err"] / _ERR_SCALE)[:, None, :]
+        out[..., 6:12] = (s["q_des_dot"] / _QDOT_SCALE)[:, None, :]
+        out[..., 12] = c * dx + sn * dy  # own desired-position error in the robot frame
+        out[..., 13] = -sn * dx + c * dy
+        out[..., 14] = np.sin(dpsi)
+        out[..., 15] = np.cos(dpsi)
+        out[..., 16:18] = s["velocity"] / self.v_max
+        out[..., 18:21] = _ONE_HOT
+        out[..., 21:23] = self._prev_action
         if self.action_layer != "velocity":
-            parts += [s["v_d"] / self.v_max, s["v_d_dot"] / self.acc_scale, s["v_err"] / self.v_max]
+            out[..., 23:25] = s["v_d"] / self.v_max
+            out[..., 25:27] = s["v_d_dot"] / self.acc_scale
+            out[..., 27:29] = s["v_err"] / self.v_max
         if self.action_layer == "residual":
-            parts.append(s["v_ref_base"] / self.ref_max)
-        obs = np.concatenate(parts, axis=-1)
-        return np.clip(obs, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+            out[..., 29:31] = s["v_ref_base"] / self.ref_max
+        return np.clip(out, -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
 
 def _wrap_err(err: np.ndarray) -> np.ndarray:
