@@ -35,13 +35,16 @@ import numpy as np
 
 from formation_env.errors import ConfigError, InputError
 from formation_env.robots import validate_theta
+from formation_env.validation import require_positive_fields
 
 __all__ = [
+    "COMPENSATORS",
     "AdaptiveCompensation",
     "Compensator",
     "CompensatorGains",
     "FixedCompensation",
     "NoCompensation",
+    "make_compensator",
     "regressor",
 ]
 
@@ -62,9 +65,7 @@ class CompensatorGains:
     l_w: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("k_u", "k_w", "l_u", "l_w"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"CompensatorGains.{name} must be > 0, got {getattr(self, name)!r}")
+        require_positive_fields(self, ("k_u", "k_w", "l_u", "l_w"))
 
     def saturated_error(self, v_err: np.ndarray) -> np.ndarray:
         """T(v_err) (..., 2): [l_u tanh(k_u/l_u u_err), l_w tanh(k_w/l_w w_err)]."""
@@ -234,3 +235,19 @@ class AdaptiveCompensation(FixedCompensation):
         lo = np.where(signed, -span, mag / self.box)
         hi = np.where(signed, span, mag * self.box)
         return lo, hi
+
+
+COMPENSATORS = ("none", "fixed", "adaptive")
+
+
+def make_compensator(method: str, theta_hat: np.ndarray, gains: CompensatorGains | None = None,
+                     **adaptive_kwargs) -> Compensator:
+    """A compensation layer by name: "none", "fixed" (eq. 9 with ``theta_hat``) or
+    "adaptive" (eqs. 9-10 from ``theta_hat``; ``adaptive_kwargs`` go to AdaptiveCompensation)."""
+    if method == "none":
+        return NoCompensation()
+    if method == "fixed":
+        return FixedCompensation(theta_hat, gains)
+    if method == "adaptive":
+        return AdaptiveCompensation(theta_hat, gains, **adaptive_kwargs)
+    raise ConfigError(f"unknown compensator {method!r}; known: {', '.join(COMPENSATORS)}")

@@ -88,6 +88,15 @@ class MultiLayerController:
         self.differentiator = VelocityDifferentiator(dt, accel_clip)
         self.last: LayerSignals | None = None
 
+    @classmethod
+    def for_robot(cls, plan, kappa: tuple[float, ...], compensator: Compensator, robot, dt: float,
+                  clip_vd_dot: bool = True) -> MultiLayerController:
+        """The stack for ``robot`` (a RobotParams): its offsets a, and v_d_dot clipped to its
+        acceleration limits unless ``clip_vd_dot`` is False."""
+        lim = robot.limits
+        clip = (lim.du_max, lim.dw_max) if clip_vd_dot else (np.inf, np.inf)
+        return cls(plan, FormationController(tuple(kappa)), compensator, robot.a, dt, accel_clip=clip)
+
     def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
         """Start new episodes: clears v_d history and re-initialises the compensator."""
         self.differentiator.reset(num_formations, indices)

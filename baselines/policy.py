@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.control_layer import FormationController
 from baselines.multilayer import MultiLayerController
 from baselines.paper_config import PaperSettings
 from baselines.reproduce import make_compensator
@@ -32,10 +31,9 @@ class BaselinePolicy:
     def __init__(self, core, method: str = "adaptive", settings: PaperSettings | None = None) -> None:
         s = settings or PaperSettings()
         self.core = core
-        lim = core.robot.limits
-        self.controller = MultiLayerController(
-            core._plan_at, FormationController(s.kappa), make_compensator(method, s, core.robot.theta),
-            core.robot.a, core.dt, accel_clip=(lim.du_max, lim.dw_max) if s.clip_vd_dot else (np.inf,) * 2)
+        self.controller = MultiLayerController.for_robot(
+            core._plan_at, s.kappa, make_compensator(method, s, core.robot.theta), core.robot, core.dt,
+            s.clip_vd_dot)
         self.method = method
 
     def reset(self, indices: np.ndarray | None = None) -> None:

@@ -16,13 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.compensation import (
-    AdaptiveCompensation,
-    CompensatorGains,
-    FixedCompensation,
-    NoCompensation,
-)
-from baselines.control_layer import FormationController
+from baselines.compensation import CompensatorGains
+from baselines.compensation import make_compensator as compensator_by_name
 from baselines.metrics import performance_indexes
 from baselines.multilayer import MultiLayerController
 from baselines.paper_config import PAPER_TABLE_I, PaperSettings
@@ -67,16 +62,10 @@ def initial_pose(s: PaperSettings) -> np.ndarray:
 
 
 def make_compensator(method: str, s: PaperSettings, theta: np.ndarray):
-    """The compensation layer of one of the paper's simulations."""
-    gains = CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w)
-    theta_hat0 = (1.0 + s.estimate_error) * theta
-    if method == "none":
-        return NoCompensation()
-    if method == "fixed":
-        return FixedCompensation(theta_hat0, gains)
-    if method == "adaptive":
-        return AdaptiveCompensation(theta_hat0, gains, gamma=s.gamma, Gamma=tuple(s.Gamma))
-    raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    """The compensation layer of one of the paper's simulations (estimates (1 + e) theta)."""
+    return compensator_by_name(method, (1.0 + s.estimate_error) * theta,
+                               CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w),
+                               gamma=s.gamma, Gamma=tuple(s.Gamma))
 
 
 def simulate(method: str, s: PaperSettings) -> Run:
@@ -84,15 +73,9 @@ def simulate(method: str, s: PaperSettings) -> Run:
     robot = robot_params(s)
     sim = BatchSimulator(1, robot, dt=s.dt, substeps=s.substeps)
     sim.reset(initial_pose(s), seed=0)
-    lim = robot.limits
-    ctrl = MultiLayerController(
-        paper_plan(1, s.shape_transition),
-        FormationController(s.kappa),
-        make_compensator(method, s, robot.theta),
-        robot.a,
-        s.dt,
-        accel_clip=(lim.du_max, lim.dw_max) if s.clip_vd_dot else (np.inf, np.inf),
-    )
+    ctrl = MultiLayerController.for_robot(paper_plan(1, s.shape_transition), s.kappa,
+                                          make_compensator(method, s, robot.theta), robot, s.dt,
+                                          s.clip_vd_dot)
     ctrl.reset(1)
     steps = int(round(s.duration / s.dt))
     rec: dict[str, list] = {k: [] for k in ("t", "q", "q_des", "q_err", "x", "v", "v_ref", "th")}

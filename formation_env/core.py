@@ -155,17 +155,11 @@ class FormationCore:
         self.max_cycles = self._resolve_max_cycles()
 
     def _make_controller(self):
-        from baselines.compensation import AdaptiveCompensation, FixedCompensation, NoCompensation
-        from baselines.control_layer import FormationController
+        from baselines.compensation import make_compensator
         from baselines.multilayer import MultiLayerController
 
-        theta_hat = (1.0 + self.estimate_error) * self.robot.theta
-        base = {"adaptive": lambda: AdaptiveCompensation(theta_hat),
-                "fixed": lambda: FixedCompensation(theta_hat),
-                "none": NoCompensation}[self.residual_base]()
-        lim = self.robot.limits
-        return MultiLayerController(self._plan_at, FormationController(self.kappa), base,
-                                    self.robot.a, self.dt, accel_clip=(lim.du_max, lim.dw_max))
+        base = make_compensator(self.residual_base, (1.0 + self.estimate_error) * self.robot.theta)
+        return MultiLayerController.for_robot(self._plan_at, self.kappa, base, self.robot, self.dt)
 
     def _plan_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._plan(t)
@@ -230,9 +224,9 @@ class FormationCore:
             raise InputError("action contains NaN or inf")
         return arr
 
-    def v_ref(self, action: np.ndarray) -> np.ndarray:
-        """Map normalised actions (N, 3, 2) to velocity references [m/s, rad/s]."""
-        a = np.clip(action, -1.0, 1.0)
+    def v_ref(self, a: np.ndarray) -> np.ndarray:
+        """Map normalised actions (N, 3, 2), already clipped to [-1, 1], to velocity
+        references [m/s, rad/s]."""
         if self.action_layer == "residual":
             v = self.signals["v_ref_base"] + a * self.residual_scale
         else:
@@ -242,10 +236,10 @@ class FormationCore:
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
         terminated (N,), truncated (N,), info)."""
-        a = self.check_action(action)
+        a = np.clip(self.check_action(action), -1.0, 1.0)
         v_ref = self.v_ref(a)
         self.sim.step(v_ref)
-        self._prev_action = np.clip(a, -1.0, 1.0)
+        self._prev_action = a
         diverged = self.sim.zero_diverged()  # keeps observations finite; the episode ends
         obs = self._observe()
         s = self.signals
@@ -263,7 +257,7 @@ class FormationCore:
         truncated = (self.sim.step_count >= self.max_cycles) & ~terminated
         w = self.reward_weights
         # formation terms shared by the team; tracking and effort terms each robot's own
-        cost = (w.pose * err_p + w.shape * err_s)[:, None] + w.effort * (a.clip(-1, 1) ** 2).sum(-1)
+        cost = (w.pose * err_p + w.shape * err_s)[:, None] + w.effort * (a**2).sum(-1)
         if "v_err" in s:
             cost = cost + w.velocity * np.linalg.norm(s["v_err"], axis=-1)
         reward = -self.dt * cost - (w.failure * terminated)[:, None]

@@ -21,7 +21,7 @@ from types import MappingProxyType
 import numpy as np
 
 from formation_env.errors import ConfigError
-from formation_env.validation import as_finite_array
+from formation_env.validation import as_finite_array, require_positive_fields
 
 __all__ = [
     "PRESETS",
@@ -92,10 +92,7 @@ class ActuatorLimits:
     dw_max: float = 1.745
 
     def __post_init__(self) -> None:
-        for name in ("u_max", "w_max", "du_max", "dw_max"):
-            value = getattr(self, name)
-            if not (value > 0):  # also rejects NaN
-                raise ConfigError(f"ActuatorLimits.{name} must be > 0, got {value!r}")
+        require_positive_fields(self, ("u_max", "w_max", "du_max", "dw_max"))
 
     @classmethod
     def none(cls) -> ActuatorLimits:

@@ -6,9 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from formation_env.errors import InputError
+from formation_env.errors import ConfigError, InputError
 
-__all__ = ["as_finite_array", "check_trailing_shape"]
+__all__ = ["as_finite_array", "check_trailing_shape", "require_positive_fields"]
 
 
 def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.ndarray:
@@ -29,3 +29,11 @@ def check_trailing_shape(arr: np.ndarray, trailing: Sequence[int], name: str) ->
     if arr.shape[arr.ndim - len(trailing):] != trailing or arr.ndim < len(trailing):
         raise InputError(f"{name} must have shape (..., {', '.join(map(str, trailing))}), "
                          f"got {arr.shape}")
+
+
+def require_positive_fields(obj: object, names: Sequence[str]) -> None:
+    """Raise ConfigError naming the first of ``obj``'s fields ``names`` that is not > 0 (NaN too)."""
+    for name in names:
+        value = getattr(obj, name)
+        if not value > 0:
+            raise ConfigError(f"{type(obj).__name__}.{name} must be > 0, got {value!r}")
