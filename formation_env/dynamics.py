@@ -14,10 +14,10 @@ references that hold the top speeds; see RobotParams.ref_max), the accelerations
 clipped, and the velocities are kept inside their bounds (an acceleration pushing a
 velocity past its bound is zeroed, then the state is clipped).
 
-The integrator is one numba kernel looping over formations and robots: at N = 1 a numpy
-version spends ~99% of its time in ~400 small-array calls per step, at large N it spends
-it on temporaries; the kernel is ~300x faster at N = 1 and ~4x at N = 65,536
-(benchmarks/sim_throughput.py), and it is the only implementation.
+The integrator is one numba kernel over all robots, stepping blocks of 64 robots through
+each RK4 substep together (see formation_env._kernels.BLOCK): at N = 1 a numpy version
+spends ~99% of its time in ~400 small-array calls per step, at large N it spends it on
+temporaries (benchmarks/sim_throughput.py compares); the kernel is the only implementation.
 """
 
 from __future__ import annotations
@@ -61,4 +61,8 @@ def rk4_step(
     """
     from formation_env._kernels import rk4_inplace
 
-    rk4_inplace(state, v_ref, ref_max, delta, coef, a, float(dt), int(substeps), limits)
+    if state.dtype != np.float64 or not state.flags.c_contiguous:
+        raise ValueError("state must be a C-contiguous float64 array (it is updated in place)")
+    m = state.shape[1] * state.shape[2]  # the kernel sees the robots as one flat axis (views)
+    rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2), delta.reshape(m, 2),
+                coef.reshape(m, 6), a.reshape(m), float(dt), int(substeps), limits)
