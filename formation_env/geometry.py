@@ -13,7 +13,9 @@ Conventions (the paper, Section III-A, Fig. 2):
   so ``inverse(forward(x)) == x`` holds for counter-clockwise ``x``
   (:func:`orientation` > 0); a clockwise triangle comes back mirrored.
 
-All functions are batched over any leading axes. betaF is computed as
+All functions are batched over any leading axes. K, K^-1, J^-1 and the degeneracy test are
+compiled (:mod:`formation_env._geometry_kernel`, the one implementation, also inlined in the
+environment's step kernel); this module validates and loops them over the batch. betaF is computed as
 ``atan2(|d2 x d3|, d2 . d3)``, which equals eq. 4's arccos but stays accurate near 0 and
 pi, where arccos loses precision and its argument can leave [-1, 1] by round-off.
 
@@ -95,12 +97,7 @@ def degenerate_mask(x: object) -> np.ndarray:
         (...,) bool.
     """
     x = _positions(x)
-    d2x, d2y, d3x, d3y, cross, _ = _sides(x)
-    p = np.hypot(d2x, d2y)
-    q = np.hypot(d3x, d3y)
-    r = np.hypot(x[..., 4] - x[..., 2], x[..., 5] - x[..., 3])
-    close = (p < MIN_DISTANCE) | (q < MIN_DISTANCE) | (r < MIN_DISTANCE)
-    return close | (np.abs(cross) < MIN_SIN_BETA * np.maximum(p * q, MIN_DISTANCE**2))
+    return _batched("degenerate_batch", x, (), bool)
 
 
 def infeasible_shape_mask(q: object) -> np.ndarray:
@@ -114,6 +111,16 @@ def infeasible_shape_mask(q: object) -> np.ndarray:
         | (beta >= np.pi)
         | (np.sin(beta) < MIN_SIN_BETA)
     )
+
+
+def _batched(kernel: str, arr: np.ndarray, trailing: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+    """Run a compiled per-formation kernel over the leading axes of ``arr`` (..., 6)."""
+    from formation_env import _geometry_kernel
+
+    flat = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1, 6)
+    out = np.empty((flat.shape[0], *trailing), dtype=dtype)
+    getattr(_geometry_kernel, kernel)(flat, out)
+    return out.reshape(arr.shape[:-1] + trailing)
 
 
 def _raise_if(mask: np.ndarray, what: str) -> None:
@@ -137,16 +144,7 @@ def forward(x: object, *, check: bool = True) -> np.ndarray:
     x = _positions(x, check)
     if check:
         _raise_if(degenerate_mask(x), "coincident or collinear robots")
-    d2x, d2y, d3x, d3y, cross, dot = _sides(x)
-    out = np.empty_like(x)
-    out[..., 0] = (x[..., 0] + x[..., 2] + x[..., 4]) / 3.0
-    out[..., 1] = (x[..., 1] + x[..., 3] + x[..., 5]) / 3.0
-    # eq. 3: (2/3 x1 - 1/3 (x2 + x3)) = -(d2 + d3)/3 in x; same in y.
-    out[..., 2] = np.arctan2(-(d2x + d3x), -(d2y + d3y))
-    out[..., 3] = np.hypot(d2x, d2y)
-    out[..., 4] = np.hypot(d3x, d3y)
-    out[..., 5] = np.arctan2(np.abs(cross), dot)  # eq. 4's arccos, robust form
-    return out
+    return _batched("forward_batch", x, (6,))
 
 
 def jacobian(x: object, *, check: bool = True) -> np.ndarray:
@@ -195,32 +193,6 @@ def jacobian(x: object, *, check: bool = True) -> np.ndarray:
     return J
 
 
-def _local_shape(q: np.ndarray, partials: bool = False) -> dict[str, np.ndarray]:
-    """Median length m = 2 hF and alpha (eq. 5); with ``partials`` also their derivatives
-    w.r.t. (pF, qF, betaF) (only J^-1 needs them)."""
-    p, qq, beta = q[..., 3], q[..., 4], q[..., 5]
-    cb, sb = np.cos(beta), np.sin(beta)
-    A, B = p + qq * cb, qq * sb  # d2 + d3 in a frame with d2 along its first axis
-    m = np.maximum(np.hypot(A, B), MIN_DISTANCE)  # = 2 hF
-    alpha = np.arctan2(B, A)  # angle R2^R1M, equals eq. 5's arccos form
-    out = {"p": p, "q": qq, "beta": beta, "m": m, "alpha": alpha}
-    if partials:
-        dA = np.stack([np.ones_like(p), cb, -qq * sb], axis=-1)  # d/d(p, q, beta)
-        dB = np.stack([np.zeros_like(p), sb, qq * cb], axis=-1)
-        out["dm"] = (A[..., None] * dA + B[..., None] * dB) / m[..., None]
-        out["dalpha"] = (A[..., None] * dB - B[..., None] * dA) / (m**2)[..., None]
-    return out
-
-
-def _local_points(s: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Robot offsets from the centroid at psiF = 0, as (..., 3) x-parts and y-parts."""
-    p, qq, beta, m, alpha = s["p"], s["q"], s["beta"], s["m"], s["alpha"]
-    y1 = m / 3.0  # 2/3 hF
-    lx = np.stack([np.zeros_like(p), -p * np.sin(alpha), qq * np.sin(beta - alpha)], axis=-1)
-    ly = np.stack([y1, y1 - p * np.cos(alpha), y1 - qq * np.cos(beta - alpha)], axis=-1)
-    return lx, ly
-
-
 def inverse(q: object, *, check: bool = True) -> np.ndarray:
     """Inverse formation kinematics K^-1 (eq. 5): pose and shape to robot positions.
 
@@ -233,12 +205,7 @@ def inverse(q: object, *, check: bool = True) -> np.ndarray:
     q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
-    lx, ly = _local_points(_local_shape(q))
-    c, s = np.cos(q[..., 2])[..., None], np.sin(q[..., 2])[..., None]
-    out = np.empty_like(q)
-    out[..., 0::2] = q[..., 0:1] + lx * c + ly * s  # clockwise rotation by psiF
-    out[..., 1::2] = q[..., 1:2] - lx * s + ly * c
-    return out
+    return _batched("inverse_batch", q, (6,))
 
 
 def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
@@ -253,28 +220,4 @@ def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
     q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
-    s = _local_shape(q, partials=True)
-    lx, ly = _local_points(s)
-    p, qq, beta, alpha = s["p"], s["q"], s["beta"], s["alpha"]
-    dm, da = s["dm"], s["dalpha"]  # (..., 3) partials w.r.t. (p, q, beta)
-    zero = np.zeros_like(dm)
-    dy1 = dm / 3.0
-    e_p = np.stack([np.ones_like(p), np.zeros_like(p), np.zeros_like(p)], axis=-1)
-    e_q, e_b = np.roll(e_p, 1, axis=-1), np.roll(e_p, 2, axis=-1)
-    sa, ca = np.sin(alpha)[..., None], np.cos(alpha)[..., None]
-    sba, cba = np.sin(beta - alpha)[..., None], np.cos(beta - alpha)[..., None]
-    p_, q_ = p[..., None], qq[..., None]
-    # partials of the local offsets w.r.t. (p, q, beta): shape (..., 3 robots, 3 params)
-    dlx = np.stack([zero, -e_p * sa - p_ * ca * da, e_q * sba + q_ * cba * (e_b - da)], axis=-2)
-    dly = np.stack(
-        [dy1, dy1 - e_p * ca + p_ * sa * da, dy1 - e_q * cba + q_ * sba * (e_b - da)], axis=-2
-    )
-    c, sn = np.cos(q[..., 2])[..., None], np.sin(q[..., 2])[..., None]
-    Ji = np.zeros(q.shape + (6,))
-    Ji[..., 0::2, 0] = 1.0
-    Ji[..., 1::2, 1] = 1.0
-    Ji[..., 0::2, 2] = -lx * sn + ly * c
-    Ji[..., 1::2, 2] = -lx * c - ly * sn
-    Ji[..., 0::2, 3:6] = dlx * c[..., None] + dly * sn[..., None]
-    Ji[..., 1::2, 3:6] = -dlx * sn[..., None] + dly * c[..., None]
-    return Ji
+    return _batched("inverse_jacobian_batch", q, (6, 6))

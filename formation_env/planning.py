@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import ConfigError, DegenerateFormationError, InputError
-from formation_env.geometry import infeasible_shape_mask, wrap_angle
+from formation_env.geometry import infeasible_shape_mask
 from formation_env.rng import STREAM_RESET, entropy_seed, uniform
 from formation_env.validation import as_finite_array
 
@@ -243,13 +243,15 @@ class SinusoidPath:
         return self._evaluate(_times(t, self.num_formations))
 
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        arg = self.frequency * t[:, None, None] + self.phase
-        a_w = self.amplitude * self.frequency
-        sin, cos = np.sin(arg), np.cos(arg)
-        pos = self.offset + self.velocity * t[:, None] + np.sum(self.amplitude * sin, axis=-1)
-        vel = self.velocity + np.sum(a_w * cos, axis=-1)
-        acc = -np.sum(a_w * self.frequency * sin, axis=-1)
+        from formation_env._planning_kernel import path_batch
+
+        pos, vel, acc = (np.empty((t.shape[0], 2)) for _ in range(3))
+        path_batch(*self._arrays(), t, pos, vel, acc)
         return pos, vel, acc
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        """(offset, velocity, amplitude, frequency, phase): the compiled kernels' input."""
+        return self.offset, self.velocity, self.amplitude, self.frequency, self.phase
 
     def pose(self, t: object) -> tuple[np.ndarray, np.ndarray]:
         """Desired pose P_Fd = [xFd, yFd, psiFd] (N, 3) and its analytic rate (N, 3).
@@ -262,24 +264,25 @@ class SinusoidPath:
         """
         return self._pose(_times(t, self.num_formations))
 
-    def _pose(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos, vel, acc = self._evaluate(t)
-        speed2 = vel[:, 0] ** 2 + vel[:, 1] ** 2
-        slow = speed2 < MIN_PATH_SPEED**2
-        if np.any(slow):
-            k = int(np.argmax(slow))
-            raise ConfigError(
-                f"centroid path of formation {k} stops at t = {t[k]:.6g} s (speed "
-                f"{np.sqrt(speed2[k]):.3g} m/s < {MIN_PATH_SPEED} m/s): the desired heading "
-                "psiFd = atan2(dx/dt, dy/dt) is undefined there"
-            )
-        out = np.empty((t.shape[0], 3))
-        rate = np.empty((t.shape[0], 3))
-        out[:, :2] = pos
-        out[:, 2] = wrap_angle(np.arctan2(vel[:, 0], vel[:, 1]))
-        rate[:, :2] = vel
-        rate[:, 2] = (vel[:, 1] * acc[:, 0] - vel[:, 0] * acc[:, 1]) / speed2
-        return out, rate
+    def _pose(self, t: np.ndarray, q: np.ndarray | None = None,
+              rate: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Into columns 0:3 of q, rate (N, >= 3) if given."""
+        from formation_env._planning_kernel import pose_batch
+
+        q = np.empty((t.shape[0], 3)) if q is None else q
+        rate = np.empty((t.shape[0], 3)) if rate is None else rate
+        bad = pose_batch(*self._arrays(), t, q, rate)
+        if bad >= 0:
+            self._raise_stopped(bad, t[bad])
+        return q, rate
+
+    def _raise_stopped(self, k: int, t: float) -> None:
+        _, vel, _ = self._evaluate(np.full(self.num_formations, t))
+        raise ConfigError(
+            f"centroid path of formation {k} stops at t = {t:.6g} s (speed "
+            f"{np.hypot(*vel[k]):.3g} m/s < {MIN_PATH_SPEED} m/s): the desired heading "
+            "psiFd = atan2(dx/dt, dy/dt) is undefined there"
+        )
 
     def speed_lower_bound(self) -> np.ndarray:
         """A certified lower bound on the centroid speed over all t [m/s], (N,).
@@ -378,12 +381,6 @@ _PATH_FIELDS = ("offset", "velocity", "amplitude", "frequency", "phase")
 # shape schedule
 
 
-def _smoothstep(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Quintic smoothstep s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] and ds/dtau (C2)."""
-    tau2 = tau * tau
-    return tau2 * tau * (10.0 - 15.0 * tau + 6.0 * tau2), 30.0 * tau2 * (1.0 - tau) ** 2
-
-
 @dataclass(frozen=True, eq=False)
 class ShapeSchedule:
     """Piecewise-constant desired shape S_Fd = [pF (m), qF (m), betaF (rad)] per formation.
@@ -475,20 +472,19 @@ class ShapeSchedule:
         """Desired shape S_Fd (N, 3) and its analytic rate (N, 3) at times t (N,) [s]."""
         return self._evaluate(_times(t, self.num_formations))
 
-    def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        shapes = self.shapes
-        if self.num_switches == 0:
-            return shapes[:, 0].copy(), np.zeros((t.shape[0], 3))
-        since = t[:, None] - self.times  # (N, M); -inf for padding
-        width = self.transition[:, None]
-        smooth = width > 0
-        safe = np.where(smooth, width, 1.0)
-        sig, dsig = _smoothstep(np.clip(since / safe + 0.5, 0.0, 1.0))
-        weight = np.where(smooth, sig, since >= 0)
-        rate = np.where(smooth, dsig / safe, 0.0)
-        delta = shapes[:, 1:] - shapes[:, :-1]  # (N, M, 3)
-        value = shapes[:, 0] + np.einsum("nm,nmk->nk", weight, delta)
-        return value, np.einsum("nm,nmk->nk", rate, delta)
+    def _evaluate(self, t: np.ndarray, q: np.ndarray | None = None,
+                  rate: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Into columns 3:6 of q, rate (N, 6) if given."""
+        from formation_env._planning_kernel import shape_batch
+
+        q6 = np.empty((t.shape[0], 6)) if q is None else q
+        rate6 = np.empty((t.shape[0], 6)) if rate is None else rate
+        shape_batch(*self._arrays(), t, q6, rate6)
+        return q6[:, 3:], rate6[:, 3:]
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times, shapes, transition): the compiled kernels' input."""
+        return self.times, self.shapes, self.transition
 
     def select(self, indices: object) -> ShapeSchedule:
         idx = np.asarray(indices)
@@ -573,10 +569,10 @@ class FormationPlan:
             ConfigError: a centroid path stops at t (heading undefined).
         """
         t = _times(t, self.num_formations)
-        pose, pose_rate = self.path._pose(t)
-        shape, shape_rate = self.shape._evaluate(t)
-        return np.concatenate([pose, shape], axis=1), np.concatenate([pose_rate, shape_rate],
-                                                                     axis=1)
+        q, rate = np.empty((t.shape[0], 6)), np.empty((t.shape[0], 6))
+        self.path._pose(t, q, rate)
+        self.shape._evaluate(t, q, rate)
+        return q, rate
 
     def select(self, indices: object) -> FormationPlan:
         """Sub-batch (or reordering / repetition) of formations by integer or bool index."""
