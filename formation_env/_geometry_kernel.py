@@ -108,17 +108,14 @@ def inverse_jacobian(q, out):  # pragma: no cover - compiled
 
 # ------------------------------------------------------------------ batch loops (numpy API)
 @nb.njit(cache=True)
-def forward_batch(x, out):  # pragma: no cover - compiled
+def map_batch(inverse_map, x, out):  # pragma: no cover - compiled
+    """out[n] = K(x[n]) (inverse_map False) or K^-1(x[n]) (True), rows of 6."""
     for n in range(x.shape[0]):
-        r = forward(x[n, 0], x[n, 1], x[n, 2], x[n, 3], x[n, 4], x[n, 5])
-        for j in range(6):
-            out[n, j] = r[j]
-
-
-@nb.njit(cache=True)
-def inverse_batch(q, out):  # pragma: no cover - compiled
-    for n in range(q.shape[0]):
-        r = inverse(q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5])
+        a = x[n]
+        if inverse_map:
+            r = inverse(a[0], a[1], a[2], a[3], a[4], a[5])
+        else:
+            r = forward(a[0], a[1], a[2], a[3], a[4], a[5])
         for j in range(6):
             out[n, j] = r[j]
 

@@ -20,25 +20,25 @@ _jit = nb.njit(cache=True, inline="always")
 
 
 @_jit
+def _axis(offset, velocity, amp, freq, phase, n, i, t):  # pragma: no cover - compiled
+    """Position, velocity, acceleration of axis i (0: x, 1: y) of formation n's centroid."""
+    pos, vel, acc = offset[n, i] + velocity[n, i] * t, velocity[n, i], 0.0
+    for k in range(amp.shape[2]):
+        arg = freq[n, i, k] * t + phase[n, i, k]
+        aw = amp[n, i, k] * freq[n, i, k]
+        s = math.sin(arg)
+        pos += amp[n, i, k] * s
+        vel += aw * math.cos(arg)
+        acc -= aw * freq[n, i, k] * s
+    return pos, vel, acc
+
+
+@_jit
 def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - compiled
     """Centroid (x, y) [m], (x', y') [m/s], (x'', y'') [m/s^2] of formation n at t [s]:
     c(t) = offset + velocity t + sum_k A_k sin(w_k t + phi_k) per axis."""
-    px, py = offset[n, 0] + velocity[n, 0] * t, offset[n, 1] + velocity[n, 1] * t
-    vx, vy = velocity[n, 0], velocity[n, 1]
-    ax = ay = 0.0
-    for k in range(amp.shape[2]):
-        arg = freq[n, 0, k] * t + phase[n, 0, k]
-        aw = amp[n, 0, k] * freq[n, 0, k]
-        s, c = math.sin(arg), math.cos(arg)
-        px += amp[n, 0, k] * s
-        vx += aw * c
-        ax -= aw * freq[n, 0, k] * s
-        arg = freq[n, 1, k] * t + phase[n, 1, k]
-        aw = amp[n, 1, k] * freq[n, 1, k]
-        s, c = math.sin(arg), math.cos(arg)
-        py += amp[n, 1, k] * s
-        vy += aw * c
-        ay -= aw * freq[n, 1, k] * s
+    px, vx, ax = _axis(offset, velocity, amp, freq, phase, n, 0, t)
+    py, vy, ay = _axis(offset, velocity, amp, freq, phase, n, 1, t)
     return px, py, vx, vy, ax, ay
 
 

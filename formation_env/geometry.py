@@ -113,13 +113,14 @@ def infeasible_shape_mask(q: object) -> np.ndarray:
     )
 
 
-def _batched(kernel: str, arr: np.ndarray, trailing: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+def _batched(kernel: str, arr: np.ndarray, trailing: tuple[int, ...], dtype: type = np.float64,
+             **flag: bool) -> np.ndarray:
     """Run a compiled per-formation kernel over the leading axes of ``arr`` (..., 6)."""
     from formation_env import _geometry_kernel
 
     flat = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1, 6)
     out = np.empty((flat.shape[0], *trailing), dtype=dtype)
-    getattr(_geometry_kernel, kernel)(flat, out)
+    getattr(_geometry_kernel, kernel)(*flag.values(), flat, out)
     return out.reshape(arr.shape[:-1] + trailing)
 
 
@@ -144,7 +145,7 @@ def forward(x: object, *, check: bool = True) -> np.ndarray:
     x = _positions(x, check)
     if check:
         _raise_if(degenerate_mask(x), "coincident or collinear robots")
-    return _batched("forward_batch", x, (6,))
+    return _batched("map_batch", x, (6,), inverse_map=False)
 
 
 def jacobian(x: object, *, check: bool = True) -> np.ndarray:
@@ -205,7 +206,7 @@ def inverse(q: object, *, check: bool = True) -> np.ndarray:
     q = _pose_shape(q, check)
     if check:
         _raise_if(infeasible_shape_mask(q), "infeasible shape (need pF, qF > 0, 0 < betaF < pi)")
-    return _batched("inverse_batch", q, (6,))
+    return _batched("map_batch", q, (6,), inverse_map=True)
 
 
 def inverse_jacobian(q: object, *, check: bool = True) -> np.ndarray:
