@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from baselines import _kernels
 from formation_env.errors import ConfigError, InputError
 from formation_env.robots import validate_theta
 from formation_env.validation import require_positive_fields
@@ -67,6 +68,10 @@ class CompensatorGains:
     def __post_init__(self) -> None:
         require_positive_fields(self, ("k_u", "k_w", "l_u", "l_w"))
 
+    def as_array(self) -> np.ndarray:
+        """[k_u, k_w, l_u, l_w] (the compiled kernels' input)."""
+        return np.array([self.k_u, self.k_w, self.l_u, self.l_w])
+
     def saturated_error(self, v_err: np.ndarray) -> np.ndarray:
         """T(v_err) (..., 2): [l_u tanh(k_u/l_u u_err), l_w tanh(k_w/l_w w_err)]."""
         l = np.array([self.l_u, self.l_w])
@@ -76,17 +81,10 @@ class CompensatorGains:
 
 def regressor(v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, gains: CompensatorGains) -> np.ndarray:
     """G (..., 2, 6) of eq. 10, so that eq. 9 is v_ref = G theta^."""
-    u_d, w_d = v_d[..., 0], v_d[..., 1]
-    u, w = v[..., 0], v[..., 1]
-    sigma = v_d_dot + gains.saturated_error(v_d - v)
-    G = np.zeros(v_d.shape[:-1] + (2, 6))
-    G[..., 0, 0] = sigma[..., 0]
-    G[..., 0, 2] = -w_d * w
-    G[..., 0, 3] = u_d
-    G[..., 1, 1] = sigma[..., 1]
-    G[..., 1, 2] = u_d * w - u * w_d
-    G[..., 1, 4] = u * w_d
-    G[..., 1, 5] = w_d
+    v_d, v_d_dot, v = np.broadcast_arrays(*(np.asarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v)))
+    G = np.empty(v_d.shape[:-1] + (2, 6))
+    flat = [np.ascontiguousarray(z).reshape(-1, 2) for z in (v_d, v_d_dot, v)]
+    _kernels.regressor_batch(*flat, gains.as_array(), G.reshape(-1, 2, 6))
     return G
 
 
@@ -153,17 +151,31 @@ class FixedCompensation(Compensator):
     def theta_hat(self) -> np.ndarray:
         return self._theta.copy()
 
-    def command(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(v_ref, G) of eq. 9 for the current estimates."""
-        v_d, v_d_dot, v = (np.asarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v))
+    #: compiled kernel kind (baselines._kernels.FIXED / ADAPTIVE)
+    _kind = _kernels.FIXED
+
+    def kernel_args(self) -> tuple:
+        """(kind, theta^ (N, 3, 6), theta0 (N, 3, 6), adapt (19,), gains (4,)) for
+        :func:`baselines._kernels.compensate`; theta^ is this object's state, updated in
+        place by the kernel."""
+        n = self._theta.shape[0]
+        return (self._kind, self._theta, np.broadcast_to(self.theta0, (n, 3, 6)), self._adapt_params(),
+                self.gains.as_array())
+
+    def _adapt_params(self) -> np.ndarray:
+        return np.zeros(19)
+
+    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        """v_ref of eq. 9 for the current estimates (then, for AdaptiveCompensation, the
+        update of eq. 10)."""
+        v_d, v_d_dot, v = (np.ascontiguousarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v))
         n = self._theta.shape[0]
         for name, arr in (("v_d", v_d), ("v_d_dot", v_d_dot), ("v", v)):
             _check(name, arr, (n, 3, 2))
-        G = regressor(v_d, v_d_dot, v, self.gains)
-        return np.einsum("nrij,nrj->nri", G, self._theta), G
-
-    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        return self.command(v_d, v_d_dot, v)[0]
+        kind, theta, theta0, adapt, gains = self.kernel_args()
+        v_ref = np.empty((n, 3, 2))
+        _kernels.compensate_batch(kind, theta, theta0, adapt, v_d, v_d_dot, v, float(dt), gains, v_ref)
+        return v_ref
 
 
 class AdaptiveCompensation(FixedCompensation):
@@ -176,13 +188,15 @@ class AdaptiveCompensation(FixedCompensation):
         Gamma: (6,) leakage (diagonal of Gamma), > 0; eq. 10's leakage rate is gamma * Gamma.
         floor: projection floors on theta^ (default :data:`THETA_FLOOR`).
         box: projection of theta^ onto a box around the initial estimates theta0 (see
-            :meth:`_box_bounds`), None: off. Why: at Ts = 0.1 s the inner loop of eq. 9 is
+            below), None: off. Why: at Ts = 0.1 s the inner loop of eq. 9 is
             stable only while th2^ k_w Ts / th2 stays below ~2; a robot's saturation or
             a shape step can push the estimates past that, the loop then chatters and the
             chatter drives th2^ further up (seen here: th2^ 0.25 -> 9, then overflow
             without actuator limits). Projection onto a known box is the standard robust
             fix (Ioannou & Sun, Robust Adaptive Control, ch. 8); box = 4 keeps the paper's
             40 %-wrong estimates inside the stable region.
+    The box: th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in +- box max(|th0|, 0.05)
+    (th0: the initial estimates).
     Defaults: gamma = diag(1.7, 1.1, 0.5, 0.3, 0.01, 0.5) and gamma Gamma =
     diag(0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001), from Martins' package 44850.
     """
@@ -210,31 +224,12 @@ class AdaptiveCompensation(FixedCompensation):
                 raise ConfigError(f"{name} must be 6 finite values > 0 (positive definite), got {arr}")
         self.floor = np.asarray(floor, dtype=np.float64)
 
-    def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        v_ref, G = self.command(v_d, v_d_dot, v)
-        v_err = np.asarray(v_d, dtype=np.float64) - np.asarray(v, dtype=np.float64)
-        grad = np.einsum("nrij,nri->nrj", G, v_err)  # G^T v_err
-        # Normalised step: the discrete loop gain of the update is ~ Ts gamma ||G||^2, which
-        # exceeds 2 (and the estimates blow up) when a shape step makes the regressor large.
-        norm = 1.0 + dt * np.einsum("j,nrij->nr", self.gamma, G * G)[..., None]
-        theta = (self._theta + dt * self.gamma * grad / norm) / (1.0 + dt * self.gamma * self.Gamma)
-        self._theta = np.maximum(theta, self.floor)
-        if self.box is not None:
-            lo, hi = self._box_bounds()
-            self._theta = np.clip(self._theta, lo, hi)
-        return v_ref
+    _kind = _kernels.ADAPTIVE
 
-    def _box_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Projection set: th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in
-        +- box * max(|th0|, 0.05) (th0: the initial estimates)."""
-        th0 = np.broadcast_to(self.theta0, self._theta.shape)
-        mag = np.abs(th0)
-        signed = np.zeros(6, dtype=bool)
-        signed[[2, 4]] = True
-        span = self.box * np.maximum(mag, 0.05)
-        lo = np.where(signed, -span, mag / self.box)
-        hi = np.where(signed, span, mag * self.box)
-        return lo, hi
+    def _adapt_params(self) -> np.ndarray:
+        """[gamma (6), gamma Gamma (6), floor (6), box (inf: off)], see _kernels.compensate."""
+        box = np.inf if self.box is None else float(self.box)
+        return np.concatenate([self.gamma, self.gamma * self.Gamma, self.floor, [box]])
 
 
 COMPENSATORS = ("none", "fixed", "adaptive")

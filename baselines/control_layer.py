@@ -7,6 +7,9 @@ prioritised), psi error wrapped to [-pi, pi), and an optional saturation of kapp
 Conversion (Fig. 1, blocks J^-1 and K_r^-1): x_dot_ref = J^-1(q) q_dot_ref, then per robot
 eq. 2: v_d = K_ri^-1 h_dot_i, i.e. u_d = cos(psi) x' + sin(psi) y', w_d = (-sin(psi) x' +
 cos(psi) y') / a.
+
+The arithmetic is compiled once in :mod:`baselines._kernels` (also inlined in the env's step
+kernel); these functions validate nothing and loop it over the batch.
 """
 
 from __future__ import annotations
@@ -15,17 +18,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_env import geometry
+from baselines import _kernels
 from formation_env.errors import ConfigError
 
 __all__ = ["FormationController", "formation_error", "robot_velocities"]
 
 
+def _rows(arr: np.ndarray, width: int) -> np.ndarray:
+    return np.ascontiguousarray(arr, dtype=np.float64).reshape(-1, width)
+
+
 def formation_error(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
     """q_err = q_des - q (..., 6) with the heading difference wrapped to [-pi, pi)."""
-    err = np.asarray(q_des, dtype=np.float64) - np.asarray(q, dtype=np.float64)
-    err[..., 2] = geometry.wrap_angle(err[..., 2])
-    return err
+    q_des, q = np.broadcast_arrays(np.asarray(q_des, dtype=np.float64), np.asarray(q, dtype=np.float64))
+    out = np.empty(q.shape)
+    _kernels.error_batch(_rows(q_des, 6), _rows(q, 6), out.reshape(-1, 6))
+    return out
 
 
 @dataclass(frozen=True)
@@ -53,11 +61,24 @@ class FormationController:
 
     def __call__(self, q: np.ndarray, q_des: np.ndarray, q_des_dot: np.ndarray) -> np.ndarray:
         """q_dot_ref (..., 6) from the measured q and the planning layer's q_des, q_des_dot."""
-        feedback = np.asarray(self.kappa) * formation_error(q_des, q)
-        if self.saturation is not None:
-            sat = np.asarray(self.saturation)
-            feedback = np.clip(feedback, -sat, sat)
-        return np.asarray(q_des_dot, dtype=np.float64) + feedback
+        q, q_des, q_des_dot = np.broadcast_arrays(*(np.asarray(z, dtype=np.float64)
+                                                    for z in (q, q_des, q_des_dot)))
+        out = np.empty(q.shape)
+        _kernels.control_batch(_rows(q, 6), _rows(q_des, 6), _rows(q_des_dot, 6), self.gain_array,
+                               self.saturation_array, out.reshape(-1, 6))
+        return out
+
+    @property
+    def gain_array(self) -> np.ndarray:
+        """kappa as a (6,) array [1/s]."""
+        return np.asarray(self.kappa, dtype=np.float64)
+
+    @property
+    def saturation_array(self) -> np.ndarray:
+        """The saturation as a (6,) array (inf where there is none)."""
+        if self.saturation is None:
+            return np.full(6, np.inf)
+        return np.asarray(self.saturation, dtype=np.float64)
 
 
 def robot_velocities(q: np.ndarray, q_dot_ref: np.ndarray, psi: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -70,7 +91,9 @@ def robot_velocities(q: np.ndarray, q_dot_ref: np.ndarray, psi: np.ndarray, a: n
         a: (3,) or (N, 3) point-of-interest offsets [m].
     Degenerate measured shapes do not raise here (check=False): the env flags them.
     """
-    x_dot = np.einsum("...ij,...j->...i", geometry.inverse_jacobian(q, check=False), q_dot_ref)
-    xd, yd = x_dot[..., 0::2], x_dot[..., 1::2]
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack([c * xd + s * yd, (-s * xd + c * yd) / a], axis=-1)  # eq. 2
+    q = _rows(q, 6)
+    n = q.shape[0]
+    out = np.empty((n, 3, 2))
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, 3)))
+    _kernels.velocities_batch(q, _rows(q_dot_ref, 6), _rows(psi, 3), a, out)
+    return out

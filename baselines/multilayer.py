@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from baselines import _kernels
 from baselines.compensation import Compensator
 from baselines.control_layer import FormationController, formation_error, robot_velocities
 from formation_env import geometry
@@ -36,12 +37,17 @@ class VelocityDifferentiator:
         else:
             self._prev[indices] = np.nan
 
+    @property
+    def previous(self) -> np.ndarray | None:
+        """(N, 3, 2) the last v_d (NaN after a reset); updated in place by each call."""
+        return self._prev
+
     def __call__(self, v_d: np.ndarray) -> np.ndarray:
+        v_d = np.ascontiguousarray(v_d, dtype=np.float64)
         if self._prev is None or self._prev.shape != v_d.shape:
             self.reset(v_d.shape[0])
-        rate = (v_d - self._prev) / self.dt
-        rate = np.where(np.isnan(rate), 0.0, np.clip(rate, -self.clip, self.clip))
-        self._prev = v_d.copy()
+        rate = np.empty_like(v_d)
+        _kernels.differentiate_batch(v_d, self._prev, self.dt, self.clip, rate)
         return rate
 
 
