@@ -17,7 +17,7 @@ import math
 import numba as nb
 import numpy as np
 
-from formation_env._geometry_kernel import inverse_jacobian, wrap
+from formation_env._geometry_kernel import inverse_jacobian_apply, wrap
 
 _jit = nb.njit(cache=True, inline="always")
 
@@ -44,18 +44,15 @@ def control_law(q, q_des, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover
 
 
 @_jit
-def robot_velocities(q, q_dot_ref, psi, a, jinv, v_d):  # pragma: no cover - compiled
+def robot_velocities(q, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - compiled
     """x_dot = J^-1(q) q_dot_ref, then eq. 2 per robot i: u_d = cos psi x' + sin psi y',
-    w_d = (-sin psi x' + cos psi y') / a_i, into v_d (3, 2). jinv: (6, 6) scratch."""
-    inverse_jacobian(q, jinv)
+    w_d = (-sin psi x' + cos psi y') / a_i, into v_d (3, 2); cpsi, spsi (3,): cos and sin of
+    the robots' headings."""
+    xd = inverse_jacobian_apply(q, q_dot_ref)
     for i in range(3):
-        xd = yd = 0.0
-        for k in range(6):
-            xd += jinv[2 * i, k] * q_dot_ref[k]
-            yd += jinv[2 * i + 1, k] * q_dot_ref[k]
-        c, s = math.cos(psi[i]), math.sin(psi[i])
-        v_d[i, 0] = c * xd + s * yd
-        v_d[i, 1] = (-s * xd + c * yd) / a[i]
+        c, s = cpsi[i], spsi[i]
+        v_d[i, 0] = c * xd[2 * i] + s * xd[2 * i + 1]
+        v_d[i, 1] = (-s * xd[2 * i] + c * xd[2 * i + 1]) / a[i]
 
 
 @_jit
@@ -70,56 +67,47 @@ def differentiate(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
 
 
 @_jit
-def regressor(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
-    """G (2, 6) of one robot, eq. 9 = G theta^: sigma = v_d_dot + T(v_d - v), T(e) =
-    l tanh(k / l e); gains = [k_u, k_w, l_u, l_w]; v_d, v_d_dot, v: (2,)."""
+def regressor(v_d, v_d_dot, v, gains):  # pragma: no cover - compiled
+    """The nonzero entries of one robot's G (2, 6), eq. 9 = G theta^:
+
+        G = [[s_u, 0,   -w_d w,        u_d, 0,     0  ],
+             [0,   s_w, u_d w - u w_d, 0,   u w_d, w_d]],
+
+    s = v_d_dot + T(v_d - v), T(e) = l tanh(k / l e); gains = [k_u, k_w, l_u, l_w]; v_d,
+    v_d_dot, v: (2,). Returns (s_u, s_w, G02, G12, G03, G14, G15)."""
     u_d, w_d, u, w = v_d[0], v_d[1], v[0], v[1]
-    G[:] = 0.0
-    G[0, 0] = v_d_dot[0] + gains[2] * math.tanh(gains[0] / gains[2] * (u_d - u))
-    G[0, 2] = -w_d * w
-    G[0, 3] = u_d
-    G[1, 1] = v_d_dot[1] + gains[3] * math.tanh(gains[1] / gains[3] * (w_d - w))
-    G[1, 2] = u_d * w - u * w_d
-    G[1, 4] = u * w_d
-    G[1, 5] = w_d
+    s_u = v_d_dot[0] + gains[2] * math.tanh(gains[0] / gains[2] * (u_d - u))
+    s_w = v_d_dot[1] + gains[3] * math.tanh(gains[1] / gains[3] * (w_d - w))
+    return s_u, s_w, -w_d * w, u_d * w - u * w_d, u_d, u * w_d, w_d
 
 
 @_jit
-def compensate(kind, theta, theta0, adapt, v_d, v_d_dot, v, dt, gains, G, v_ref):  # pragma: no cover
+def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
     """The compensation layer of one formation into v_ref (3, 2): v_d ("none"), eq. 9 with
     theta^ (3, 6) ("fixed"), or eq. 9 then the normalised, projected update of eq. 10
-    ("adaptive", see AdaptiveCompensation). adapt = [gamma (6), leak = gamma Gamma (6),
-    floor (6), box]; theta0 (3, 6): the initial estimates (centre of the box). G: (2, 6)
-    scratch."""
+    ("adaptive", see AdaptiveCompensation; the command uses the estimates before the
+    update). adapt = [gamma (6), leak = gamma Gamma (6)]; bounds (2, 3, 6): the projection
+    box (floors included). G's zeros are skipped, not multiplied."""
     for i in range(3):
         if kind == NONE:
             v_ref[i, 0], v_ref[i, 1] = v_d[i, 0], v_d[i, 1]
             continue
-        regressor(v_d[i], v_d_dot[i], v[i], gains, G)
+        s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[i], v_d_dot[i], v[i], gains)
         th = theta[i]
-        for r in range(2):
-            acc = 0.0
-            for j in range(6):
-                acc += G[r, j] * th[j]
-            v_ref[i, r] = acc
+        v_ref[i, 0] = s_u * th[0] + g02 * th[2] + g03 * th[3]
+        v_ref[i, 1] = s_w * th[1] + g12 * th[2] + g14 * th[4] + g15 * th[5]
         if kind != ADAPTIVE:
             continue
         eu, ew = v_d[i, 0] - v[i, 0], v_d[i, 1] - v[i, 1]
+        # column j of G: its squared norm and G^T v_err
+        col2 = (s_u * s_u, s_w * s_w, g02 * g02 + g12 * g12, g03 * g03, g14 * g14, g15 * g15)
+        grad = (s_u * eu, s_w * ew, g02 * eu + g12 * ew, g03 * eu, g14 * ew, g15 * ew)
         norm = 1.0
         for j in range(6):
-            norm += dt * adapt[j] * (G[0, j] * G[0, j] + G[1, j] * G[1, j])
-        box = adapt[18]
+            norm += dt * adapt[j] * col2[j]
         for j in range(6):
-            grad = G[0, j] * eu + G[1, j] * ew  # G^T v_err
-            t = (th[j] + dt * adapt[j] * grad / norm) / (1.0 + dt * adapt[6 + j])
-            t = max(t, adapt[12 + j])
-            mag = abs(theta0[i, j])
-            if j == 2 or j == 4:  # th3, th5 may change sign
-                span = box * max(mag, 0.05)
-                t = min(max(t, -span), span)
-            else:
-                t = min(max(t, mag / box), mag * box)
-            th[j] = t
+            t = (th[j] + dt * adapt[j] * grad[j] / norm) / (1.0 + dt * adapt[6 + j])
+            th[j] = min(max(t, bounds[0, i, j]), bounds[1, i, j])
 
 
 # ------------------------------------------------------------------ batch loops (numpy API)
@@ -137,9 +125,8 @@ def control_batch(q, q_des, q_des_dot, kappa, sat, out):  # pragma: no cover - c
 
 @nb.njit(cache=True)
 def velocities_batch(q, q_dot_ref, psi, a, out):  # pragma: no cover - compiled
-    jinv = np.empty((6, 6))
     for n in range(q.shape[0]):
-        robot_velocities(q[n], q_dot_ref[n], psi[n], a[n], jinv, out[n])
+        robot_velocities(q[n], q_dot_ref[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
 
 
 @nb.njit(cache=True)
@@ -151,12 +138,14 @@ def differentiate_batch(v_d, prev, dt, clip, rate):  # pragma: no cover - compil
 @nb.njit(cache=True)
 def regressor_batch(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
     """v_d, v_d_dot, v: (M, 2); G: (M, 2, 6)."""
+    G[:] = 0.0
     for m in range(v_d.shape[0]):
-        regressor(v_d[m], v_d_dot[m], v[m], gains, G[m])
+        s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[m], v_d_dot[m], v[m], gains)
+        G[m, 0, 0], G[m, 0, 2], G[m, 0, 3] = s_u, g02, g03
+        G[m, 1, 1], G[m, 1, 2], G[m, 1, 4], G[m, 1, 5] = s_w, g12, g14, g15
 
 
 @nb.njit(cache=True)
-def compensate_batch(kind, theta, theta0, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
-    G = np.empty((2, 6))
+def compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
     for n in range(v_d.shape[0]):
-        compensate(kind, theta[n], theta0[n], adapt, v_d[n], v_d_dot[n], v[n], dt, gains, G, v_ref[n])
+        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], dt, gains, v_ref[n])

@@ -138,6 +138,7 @@ class FixedCompensation(Compensator):
         validate_theta(theta_hat)
         self.theta0 = theta_hat
         self.gains = gains or CompensatorGains()
+        self._args: tuple | None = None
         self._theta = np.broadcast_to(theta_hat, (1, 3, 6)).copy() if theta_hat.ndim < 3 else theta_hat.copy()
 
     def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
@@ -155,15 +156,19 @@ class FixedCompensation(Compensator):
     _kind = _kernels.FIXED
 
     def kernel_args(self) -> tuple:
-        """(kind, theta^ (N, 3, 6), theta0 (N, 3, 6), adapt (19,), gains (4,)) for
+        """(kind, theta^ (N, 3, 6), bounds (N, 2, 3, 6), adapt (12,), gains (4,)) for
         :func:`baselines._kernels.compensate`; theta^ is this object's state, updated in
-        place by the kernel."""
-        n = self._theta.shape[0]
-        return (self._kind, self._theta, np.broadcast_to(self.theta0, (n, 3, 6)), self._adapt_params(),
-                self.gains.as_array())
+        place by the kernel. Cached until the next reset."""
+        if self._args is None or self._args[1] is not self._theta:
+            self._args = (self._kind, self._theta, self._bounds(), self._adapt_params(),
+                          self.gains.as_array())
+        return self._args
+
+    def _bounds(self) -> np.ndarray:
+        return np.zeros((self._theta.shape[0], 2, 3, 6))  # no update, no projection
 
     def _adapt_params(self) -> np.ndarray:
-        return np.zeros(19)
+        return np.zeros(12)
 
     def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
         """v_ref of eq. 9 for the current estimates (then, for AdaptiveCompensation, the
@@ -172,9 +177,9 @@ class FixedCompensation(Compensator):
         n = self._theta.shape[0]
         for name, arr in (("v_d", v_d), ("v_d_dot", v_d_dot), ("v", v)):
             _check(name, arr, (n, 3, 2))
-        kind, theta, theta0, adapt, gains = self.kernel_args()
+        kind, theta, bounds, adapt, gains = self.kernel_args()
         v_ref = np.empty((n, 3, 2))
-        _kernels.compensate_batch(kind, theta, theta0, adapt, v_d, v_d_dot, v, float(dt), gains, v_ref)
+        _kernels.compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, float(dt), gains, v_ref)
         return v_ref
 
 
@@ -195,8 +200,7 @@ class AdaptiveCompensation(FixedCompensation):
             without actuator limits). Projection onto a known box is the standard robust
             fix (Ioannou & Sun, Robust Adaptive Control, ch. 8); box = 4 keeps the paper's
             40 %-wrong estimates inside the stable region.
-    The box: th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in +- box max(|th0|, 0.05)
-    (th0: the initial estimates).
+    The box: see :meth:`_bounds`.
     Defaults: gamma = diag(1.7, 1.1, 0.5, 0.3, 0.01, 0.5) and gamma Gamma =
     diag(0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001), from Martins' package 44850.
     """
@@ -227,9 +231,24 @@ class AdaptiveCompensation(FixedCompensation):
     _kind = _kernels.ADAPTIVE
 
     def _adapt_params(self) -> np.ndarray:
-        """[gamma (6), gamma Gamma (6), floor (6), box (inf: off)], see _kernels.compensate."""
-        box = np.inf if self.box is None else float(self.box)
-        return np.concatenate([self.gamma, self.gamma * self.Gamma, self.floor, [box]])
+        """[gamma (6), gamma Gamma (6)], see _kernels.compensate."""
+        return np.concatenate([self.gamma, self.gamma * self.Gamma])
+
+    def _bounds(self) -> np.ndarray:
+        """(N, 2, 3, 6) projection set [lower, upper] of theta^: the floors, and the box
+        th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in +- box max(|th0|, 0.05)
+        (th0: the initial estimates) unless box is None."""
+        n = self._theta.shape[0]
+        mag = np.abs(np.broadcast_to(self.theta0, (n, 3, 6)))
+        lo = np.broadcast_to(self.floor, (n, 3, 6)).copy()
+        hi = np.full((n, 3, 6), np.inf)
+        if self.box is not None:
+            signed = np.zeros(6, dtype=bool)
+            signed[[2, 4]] = True
+            span = self.box * np.maximum(mag, 0.05)
+            lo = np.maximum(lo, np.where(signed, -span, mag / self.box))
+            hi = np.where(signed, span, mag * self.box)
+        return np.ascontiguousarray(np.stack([lo, hi], axis=1))
 
 
 COMPENSATORS = ("none", "fixed", "adaptive")

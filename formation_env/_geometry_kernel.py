@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from formation_env.geometry import MIN_DISTANCE, MIN_SIN_BETA
 
@@ -18,8 +19,18 @@ _jit = nb.njit(cache=True, inline="always")
 
 
 @_jit
+def norm2(x, y):  # pragma: no cover - compiled
+    """sqrt(x^2 + y^2). Not math.hypot: that guards against overflow we cannot reach (metres)
+    and costs ~10x more; it was the largest item of the env step after the trig calls."""
+    return math.sqrt(x * x + y * y)
+
+
+@_jit
 def wrap(angle):  # pragma: no cover - compiled
-    """Angle [rad] wrapped into [-pi, pi)."""
+    """Angle [rad] wrapped into [-pi, pi); the identity there (the float modulo costs ~15 ns
+    and is called five times per formation and step, so it is skipped when it can be)."""
+    if -math.pi <= angle < math.pi:
+        return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -33,7 +44,7 @@ def forward(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     dot = d2x * d3x + d2y * d3y
     return ((x0 + x1 + x2) / 3.0, (y0 + y1 + y2) / 3.0,
             math.atan2(-(d2x + d3x), -(d2y + d3y)),  # eq. 3: 2/3 x1 - 1/3 (x2 + x3) = -(d2 + d3)/3
-            math.hypot(d2x, d2y), math.hypot(d3x, d3y), math.atan2(abs(cross), dot))
+            norm2(d2x, d2y), norm2(d3x, d3y), math.atan2(abs(cross), dot))
 
 
 @_jit
@@ -41,7 +52,7 @@ def degenerate(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     """Coincident (< MIN_DISTANCE) or collinear (|sin beta| < MIN_SIN_BETA) robots."""
     d2x, d2y = x1 - x0, y1 - y0
     d3x, d3y = x2 - x0, y2 - y0
-    p, q, r = math.hypot(d2x, d2y), math.hypot(d3x, d3y), math.hypot(x2 - x1, y2 - y1)
+    p, q, r = norm2(d2x, d2y), norm2(d3x, d3y), norm2(x2 - x1, y2 - y1)
     if p < MIN_DISTANCE or q < MIN_DISTANCE or r < MIN_DISTANCE:
         return True
     return abs(d2x * d3y - d2y * d3x) < MIN_SIN_BETA * max(p * q, MIN_DISTANCE * MIN_DISTANCE)
@@ -49,61 +60,69 @@ def degenerate(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
 
 @_jit
 def _local(p, q, beta):  # pragma: no cover - compiled
-    """Median length m = 2 hF [m] and alpha = angle R2^R1M [rad] of eq. 5, with
-    A, B = d2 + d3 in a frame with d2 along its first axis."""
+    """The triangle in its own frame (eq. 5): with A, B = d2 + d3 in a frame where d2 lies
+    along the first axis, the median length m = 2 hF = |(A, B)| [m] and alpha = angle
+    R2^R1M = atan2(B, A), returned as its sine and cosine (B / m, A / m: no trig call);
+    also sin, cos of beta and of beta - alpha."""
     cb, sb = math.cos(beta), math.sin(beta)
     A, B = p + q * cb, q * sb
-    return A, B, cb, sb, max(math.hypot(A, B), MIN_DISTANCE), math.atan2(B, A)
+    m = max(norm2(A, B), MIN_DISTANCE)
+    sa, ca = B / m, A / m
+    return A, B, cb, sb, m, sa, ca, sb * ca - cb * sa, cb * ca + sb * sa
 
 
 @_jit
 def inverse(xf, yf, psi, p, q, beta):  # pragma: no cover - compiled
     """K^-1 (eq. 5): (xF, yF, psiF, pF, qF, betaF) to robot points (x1, y1, x2, y2, x3, y3),
     R1 -> R2 -> R3 counter-clockwise."""
-    _, _, _, _, m, alpha = _local(p, q, beta)
+    _, _, _, _, m, sa, ca, sba, cba = _local(p, q, beta)
     y_1 = m / 3.0  # 2/3 hF: R1 ahead of the centroid
-    lx1, ly1 = -p * math.sin(alpha), y_1 - p * math.cos(alpha)
-    lx2, ly2 = q * math.sin(beta - alpha), y_1 - q * math.cos(beta - alpha)
+    lx1, ly1 = -p * sa, y_1 - p * ca
+    lx2, ly2 = q * sba, y_1 - q * cba
     c, s = math.cos(psi), math.sin(psi)  # clockwise rotation by psiF
     return (xf + y_1 * s, yf + y_1 * c, xf + lx1 * c + ly1 * s, yf - lx1 * s + ly1 * c,
             xf + lx2 * c + ly2 * s, yf - lx2 * s + ly2 * c)
 
 
 @_jit
-def inverse_jacobian(q, out):  # pragma: no cover - compiled
-    """J^-1(q) = dx/dq of :func:`inverse` into ``out`` (6, 6): rows x = [x1 y1 x2 y2 x3 y3],
-    columns q = [xF yF psiF pF qF betaF]; q is a (6,) array."""
-    p, qq, beta = q[3], q[4], q[5]
-    A, B, cb, sb, m, alpha = _local(p, qq, beta)
-    m2 = m * m
-    # partials of m and alpha w.r.t. (p, q, beta): dA = (1, cb, -q sb), dB = (0, sb, q cb)
-    dA0, dA1, dA2 = 1.0, cb, -qq * sb
-    dB0, dB1, dB2 = 0.0, sb, qq * cb
-    dm0, dm1, dm2 = (A * dA0 + B * dB0) / m, (A * dA1 + B * dB1) / m, (A * dA2 + B * dB2) / m
-    da0, da1, da2 = (A * dB0 - B * dA0) / m2, (A * dB1 - B * dA1) / m2, (A * dB2 - B * dA2) / m2
-    sa, ca = math.sin(alpha), math.cos(alpha)
-    sba, cba = math.sin(beta - alpha), math.cos(beta - alpha)
+def inverse_jacobian_apply(q, qd):  # pragma: no cover - compiled
+    """x_dot = J^-1(q) qd, J^-1 = dx/dq of :func:`inverse` (Section III-A), without forming
+    the matrix: q, qd (6,) arrays [xF yF psiF pF qF betaF]; returns (x1', y1', ..., y3')."""
+    p, qq = q[3], q[4]
+    A, B, cb, sb, m, sa, ca, sba, cba = _local(p, qq, q[5])
+    # partials of m and alpha along qd's shape part: dA = (1, cb, -q sb) . dS, dB = (0, sb, q cb) . dS
+    dA = qd[3] + cb * qd[4] - qq * sb * qd[5]
+    dB = sb * qd[4] + qq * cb * qd[5]
+    dm = (A * dA + B * dB) / m
+    da = (A * dB - B * dA) / (m * m)
     y_1 = m / 3.0
-    lx = (0.0, -p * sa, qq * sba)
-    ly = (y_1, y_1 - p * ca, y_1 - qq * cba)
-    # d(lx_i, ly_i)/d(p, q, beta) for robots 1, 2, 3
-    dlx = ((0.0, 0.0, 0.0),
-           (-sa - p * ca * da0, -p * ca * da1, -p * ca * da2),
-           (qq * cba * (-da0), sba + qq * cba * (-da1), qq * cba * (1.0 - da2)))
-    dly = ((dm0 / 3.0, dm1 / 3.0, dm2 / 3.0),
-           (dm0 / 3.0 - ca + p * sa * da0, dm1 / 3.0 + p * sa * da1, dm2 / 3.0 + p * sa * da2),
-           (dm0 / 3.0 + qq * sba * (-da0), dm1 / 3.0 - cba + qq * sba * (-da1),
-            dm2 / 3.0 + qq * sba * (1.0 - da2)))
+    # local offsets (lx_i, ly_i) of the robots and their rates along qd (eq. 5 differentiated)
+    lx1, ly1 = -p * sa, y_1 - p * ca
+    lx2, ly2 = qq * sba, y_1 - qq * cba
+    dlx1 = -sa * qd[3] - p * ca * da
+    dly1 = dm / 3.0 - ca * qd[3] + p * sa * da
+    dlx2 = sba * qd[4] + qq * cba * (qd[5] - da)
+    dly2 = dm / 3.0 - cba * qd[4] + qq * sba * (qd[5] - da)
     c, s = math.cos(q[2]), math.sin(q[2])
-    for i in range(3):
-        r = 2 * i
-        out[r, 0], out[r, 1] = 1.0, 0.0
-        out[r + 1, 0], out[r + 1, 1] = 0.0, 1.0
-        out[r, 2] = -lx[i] * s + ly[i] * c
-        out[r + 1, 2] = -lx[i] * c - ly[i] * s
-        for k in range(3):
-            out[r, 3 + k] = dlx[i][k] * c + dly[i][k] * s
-            out[r + 1, 3 + k] = -dlx[i][k] * s + dly[i][k] * c
+    w = qd[2]  # rotation rate: d/dpsi (l c + ..) = (-lx s + ly c, -lx c - ly s)
+    return (qd[0] + y_1 * c * w + dm / 3.0 * s, qd[1] - y_1 * s * w + dm / 3.0 * c,
+            qd[0] + (-lx1 * s + ly1 * c) * w + dlx1 * c + dly1 * s,
+            qd[1] + (-lx1 * c - ly1 * s) * w - dlx1 * s + dly1 * c,
+            qd[0] + (-lx2 * s + ly2 * c) * w + dlx2 * c + dly2 * s,
+            qd[1] + (-lx2 * c - ly2 * s) * w - dlx2 * s + dly2 * c)
+
+
+@_jit
+def inverse_jacobian(q, out):  # pragma: no cover - compiled
+    """J^-1(q) into ``out`` (6, 6), column k = J^-1 e_k (rows x = [x1 y1 x2 y2 x3 y3],
+    columns q = [xF yF psiF pF qF betaF])."""
+    e = np.zeros(6)
+    for k in range(6):
+        e[:] = 0.0
+        e[k] = 1.0
+        col = inverse_jacobian_apply(q, e)
+        for r in range(6):
+            out[r, k] = col[r]
 
 
 # ------------------------------------------------------------------ batch loops (numpy API)

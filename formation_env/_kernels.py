@@ -8,6 +8,8 @@ import math
 import numba as nb
 import numpy as np
 
+from formation_env._geometry_kernel import wrap
+
 #: Robots integrated side by side. RK4's four stages are a chain of dependent operations;
 #: integrating one robot at a time leaves the CPU waiting on that chain (~70 ns per robot
 #: and substep here). Stepping a block of robots through each substep together gives the
@@ -123,6 +125,6 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim):  # pr
         for k in range(n):
             m = start + k
             state[0, m], state[1, m] = X[k], Y[k]
-            state[2, m] = (P[k] + math.pi) % (2.0 * math.pi) - math.pi
+            state[2, m] = wrap(P[k])
             state[3, m], state[4, m] = U[k], W[k]
 

@@ -132,14 +132,39 @@ class FormationCore:
         self._controller = self._make_controller() if action_layer != "velocity" else None
         self.obs_dim = {"velocity": 23, "compensation": 29, "residual": 31}[action_layer]
         self._plan = None
-        self._prev_action = np.zeros((self.n, 3, 2))
-        self.signals: dict[str, np.ndarray] = {}
-        self._obs_buf = np.zeros((self.n, 3, self.obs_dim))
-        # running episode indexes of each formation (see episode_metrics)
-        self._iae = np.zeros((self.n, 2))  # sum Ts ||e|| of P_F and S_F
-        self._itae = np.zeros((self.n, 2))  # sum t Ts ||e||
-        self._sse = np.zeros((self.n, 2))  # sum Ts ||e||^2
-        self._effort = np.zeros(self.n)  # sum Ts mean_i ||v_ref_i||^2
+        n = self.n
+        # buffers the step kernel writes (formation_env._step_kernel.env_step's ``buf``)
+        self._buf = (np.zeros((n, 3, 3)), np.zeros((n, 3, 2)), *(np.zeros((n, 6)) for _ in range(4)),
+                     *(np.zeros((n, 3, 2)) for _ in range(6)))
+        self._obs = np.zeros((n, 3, self.obs_dim), np.float32)
+        self._reward = np.zeros((n, 3))
+        self._flags = np.zeros((n, 5), dtype=bool)  # terminated, truncated, collision, diverged, degenerate
+        # running episode indexes: sum Ts ||e|| (P_F, S_F), sum t Ts ||e||, sum Ts ||e||^2, effort
+        self._stats = np.zeros((n, 7))
+        self._no_noise = np.zeros((n, 3, 5))
+        self._everyone = np.ones(n, dtype=bool)
+        self._cfg = self._kernel_config()
+        if self._controller is not None:
+            c = self._controller
+            self._ctrl_static = (c.control.gain_array, c.control.saturation_array, c.differentiator.clip)
+        self._no_comp = (0, np.zeros((n, 3, 6)), np.zeros((n, 2, 3, 6)), np.zeros(12), np.ones(4))
+
+    def _kernel_config(self) -> np.ndarray:
+        from formation_env import _step_kernel as k
+
+        w = self.reward_weights
+        cfg = np.zeros(k.CFG_SIZE)
+        cfg[[k.DT, k.W_POSE, k.W_SHAPE, k.W_VELOCITY, k.W_EFFORT, k.W_FAILURE]] = (
+            self.dt, w.pose, w.shape, w.velocity, w.effort, w.failure)
+        cfg[[k.COLLISION, k.DIVERGENCE, k.MAX_CYCLES, k.LAYER, k.SUBSTEPS, k.OBS_CLIP]] = (
+            self.collision_distance, self.divergence_error, self.max_cycles,
+            ACTION_LAYERS.index(self.action_layer), self.sim.substeps, OBS_CLIP)
+        cfg[k.RES_SCALE:k.RES_SCALE + 2] = self.residual_scale
+        cfg[k.V_MAX:k.V_MAX + 2] = self.v_max
+        cfg[k.ACC_SCALE:k.ACC_SCALE + 2] = self.acc_scale
+        cfg[k.ERR_SCALE:k.ERR_SCALE + 6] = _ERR_SCALE
+        cfg[k.QDOT_SCALE:k.QDOT_SCALE + 6] = _QDOT_SCALE
+        return cfg
 
     # ------------------------------------------------------------------ construction
     def _resolve_max_cycles(self) -> int:
@@ -153,6 +178,7 @@ class FormationCore:
         """Change the truncation length (None: the scenario's duration / dt)."""
         self._max_cycles_arg = value
         self.max_cycles = self._resolve_max_cycles()
+        self._cfg = self._kernel_config()
 
     def _make_controller(self):
         from baselines.compensation import make_compensator
@@ -170,6 +196,7 @@ class FormationCore:
         self.scenario = get_scenario(scenario)
         self.sim.randomization = self.scenario.randomization
         self.max_cycles = self._resolve_max_cycles()
+        self._cfg = self._kernel_config()
 
     def reset(self, seed: int | None = None, indices: np.ndarray | None = None,
               options: dict[str, Any] | None = None) -> np.ndarray:
@@ -201,136 +228,96 @@ class FormationCore:
             keys, episodes = self.sim.seeds[idx], self.sim.episodes[idx] + np.uint64(1)
         new_plan = self.scenario.make_plan(keys, episodes)
         self._plan = new_plan if indices is None else self._plan.replace(idx, new_plan)
+        self._plan_arrays = (*self._plan.path._arrays(), *self._plan.shape._arrays())
         q0, _ = new_plan(np.zeros(idx.size))
         x0 = geometry.inverse(q0).reshape(-1, 3, 2)
         heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
         pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
         self.sim.reset(pose0, seed=seed, indices=None if indices is None else idx)
-        self._prev_action[idx] = 0.0
+        self._buf[-1][idx] = 0.0  # previous action
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
-        for stat in (self._iae, self._itae, self._sse, self._effort):
-            stat[idx] = 0.0
-        return self._observe()
+        self._stats[idx] = 0.0
+        active = self._everyone if indices is None else np.isin(np.arange(self.n), idx)
+        self._run_kernel(False, active, self._buf[-1], ahead=0)
+        return self._obs.copy()
 
     # ------------------------------------------------------------------ step
-    def check_action(self, action: object) -> np.ndarray:
-        """Validate an (N, 3, 2) action batch (clear errors for shape and NaN/inf)."""
+    def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
+        terminated (N,), truncated (N,), info).
+
+        ``action``: (N, 3, 2) normalised [u, w] per robot; clipped to [-1, 1] and mapped to
+        v_ref as the module docstring says. Wrong shape or NaN/inf raise InputError (and
+        nothing is advanced).
+        """
+        if self._plan is None:
+            raise RuntimeError("call reset() before step()")
         arr = np.asarray(action, dtype=np.float64)
         if arr.shape != (self.n, 3, 2):
             raise InputError(f"action must have shape ({self.n}, 3, 2) (formations, robots, "
                              f"[u, w]), got {arr.shape}")
-        if not np.isfinite(arr).all():
+        self.sim.apply_events()
+        self._run_kernel(True, self._everyone, arr, ahead=1)
+        f = self._flags
+        info = {"collision": f[:, 2].copy(), "diverged": f[:, 3].copy(), "t": self.sim.t}
+        return self._obs.copy(), self._reward.copy(), f[:, 0].copy(), f[:, 1].copy(), info
+
+    def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray, ahead: int) -> None:
+        from formation_env import _step_kernel as k
+
+        sim = self.sim
+        noise = sim.measurement_noise(ahead)
+        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._ep.step, sim._ref_max,
+                          sim._ep.delta, sim._coef, sim._a, sim._limits,
+                          self._no_noise if noise is None else noise, self._plan_arrays,
+                          self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
+                          self._flags, self._stats)
+        if code == k.BAD_ACTION:
             raise InputError("action contains NaN or inf")
-        return arr
+        if code == k.PATH_STOPPED:  # the plan's own check gives the message
+            self._plan(sim.t)
 
-    def v_ref(self, a: np.ndarray) -> np.ndarray:
-        """Map normalised actions (N, 3, 2), already clipped to [-1, 1], to velocity
-        references [m/s, rad/s]."""
+    def _ctrl_arrays(self) -> tuple:
+        c = self._controller
+        if c is None:
+            return _NO_CTRL_SCALARS + (self._buf[-1],)
+        return self._ctrl_static + (c.differentiator.previous,)
+
+    def _comp_arrays(self) -> tuple:
+        comp = None if self._controller is None else self._controller.compensator
+        if self.action_layer != "residual" or not hasattr(comp, "kernel_args"):
+            return self._no_comp
+        return comp.kernel_args()
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        """The layers' signals at the last observation (views of the kernel's buffers, valid
+        until the next step): t (N,), measured pose (N, 3, 3) and velocity (N, 3, 2), q,
+        q_des, q_des_dot, q_err (N, 6), degenerate (N,); compensation and residual layers:
+        v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline compensator's)."""
+        if self._plan is None:
+            return {}
+        pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, _, _ = self._buf
+        s = {"t": self.sim.t, "pose": pose, "velocity": vel, "q": q, "q_des": q_des,
+             "q_des_dot": q_des_dot, "q_err": q_err, "degenerate": self._flags[:, 4]}
+        if self.action_layer != "velocity":
+            s.update(v_d=v_d, v_d_dot=v_d_dot, v_err=v_err)
         if self.action_layer == "residual":
-            v = self.signals["v_ref_base"] + a * self.residual_scale
-        else:
-            v = a * self.ref_max
-        return np.clip(v, -self.ref_max, self.ref_max)
-
-    def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
-        terminated (N,), truncated (N,), info)."""
-        a = np.clip(self.check_action(action), -1.0, 1.0)
-        v_ref = self.v_ref(a)
-        self.sim.step(v_ref)
-        self._prev_action = a
-        diverged = self.sim.zero_diverged()  # keeps observations finite; the episode ends
-        obs = self._observe()
-        s = self.signals
-        err_p = np.linalg.norm(s["q_err"][:, :3], axis=-1)
-        err_s = np.linalg.norm(s["q_err"][:, 3:], axis=-1)
-        t = self.sim.t
-        err = np.stack([err_p, err_s], -1)
-        self._iae += self.dt * err
-        self._itae += self.dt * t[:, None] * err
-        self._sse += self.dt * err**2
-        self._effort += self.dt * (v_ref**2).sum(-1).mean(-1)
-        collision = self._min_distance() < self.collision_distance
-        diverged = diverged | (err_p + err_s > self.divergence_error) | s["degenerate"]
-        terminated = collision | diverged
-        truncated = (self.sim.step_count >= self.max_cycles) & ~terminated
-        w = self.reward_weights
-        # formation terms shared by the team; tracking and effort terms each robot's own
-        cost = (w.pose * err_p + w.shape * err_s)[:, None] + w.effort * (a**2).sum(-1)
-        if "v_err" in s:
-            cost = cost + w.velocity * np.linalg.norm(s["v_err"], axis=-1)
-        reward = -self.dt * cost - (w.failure * terminated)[:, None]
-        info = {"collision": collision, "diverged": diverged, "t": t}
-        return obs, reward, terminated, truncated, info
+            s["v_ref_base"] = v_base
+        return s
 
     def episode_metrics(self) -> dict[str, np.ndarray]:
         """Running indexes (N,) of the current episodes: IAE/ITAE of P_F and S_F (Table I's,
         sum Ts ||e|| and sum t Ts ||e||), RMSE_P/RMSE_S = sqrt(mean ||e||^2) and effort =
         sum Ts mean_i ||v_ref_i||^2 [(m/s)^2 s + (rad/s)^2 s]."""
         duration = np.maximum(self.sim.t, self.dt)
-        return {"IAE_P": self._iae[:, 0].copy(), "IAE_S": self._iae[:, 1].copy(),
-                "ITAE_P": self._itae[:, 0].copy(), "ITAE_S": self._itae[:, 1].copy(),
-                "RMSE_P": np.sqrt(self._sse[:, 0] / duration), "RMSE_S": np.sqrt(self._sse[:, 1] / duration),
-                "effort": self._effort.copy()}
-
-    def _min_distance(self) -> np.ndarray:
-        x = self.sim.positions.reshape(self.n, 3, 2)
-        d01 = np.hypot(*(x[:, 0] - x[:, 1]).T)
-        d02 = np.hypot(*(x[:, 0] - x[:, 2]).T)
-        d12 = np.hypot(*(x[:, 1] - x[:, 2]).T)
-        return np.minimum(np.minimum(d01, d02), d12)
-
-    # ------------------------------------------------------------------ observation
-    def _observe(self) -> np.ndarray:
-        """Compute the layer signals at the measured state and build (N, 3, obs_dim) float32."""
-        pose, vel = self.sim.measure()
-        t = self.sim.t
-        s: dict[str, np.ndarray] = {"pose": pose, "velocity": vel, "t": t}
-        if self._controller is None:
-            x = pose[..., :2].reshape(self.n, 6)
-            q = geometry.forward(x, check=False)
-            q_des, q_des_dot = self._plan(t)
-            s.update(q=q, q_des=q_des, q_des_dot=q_des_dot,
-                     q_err=_wrap_err(q_des - q))
-        else:
-            sig = self._controller.desired_velocities(t, pose)
-            s.update(q=sig.q, q_des=sig.q_des, q_des_dot=sig.q_des_dot, q_err=sig.q_err,
-                     v_d=sig.v_d, v_d_dot=sig.v_d_dot, v_err=sig.v_d - vel)
-            if self.action_layer == "residual":
-                s["v_ref_base"] = self._controller.compensator(sig.v_d, sig.v_d_dot, vel, self.dt)
-        s["degenerate"] = geometry.degenerate_mask(pose[..., :2].reshape(self.n, 6))
-        self.signals = s
-        return self._build_obs(s)
-
-    def _build_obs(self, s: dict[str, np.ndarray]) -> np.ndarray:
-        """(N, 3, obs_dim) float32, layout in the PettingZoo env's docstring. Written into
-        one buffer slice by slice (broadcast on assignment): fewer small-array calls at N = 1."""
-        pose = s["pose"]
-        out = self._obs_buf
-        x_des = geometry.inverse(s["q_des"], check=False).reshape(self.n, 3, 2)
-        heading = pose[..., 2]
-        c, sn = np.cos(heading), np.sin(heading)
-        dx, dy = x_des[..., 0] - pose[..., 0], x_des[..., 1] - pose[..., 1]
-        dpsi = (np.pi / 2 - s["q_des"][:, 2])[:, None] - heading
-        out[..., 0:6] = (s["q_err"] / _ERR_SCALE)[:, None, :]
-        out[..., 6:12] = (s["q_des_dot"] / _QDOT_SCALE)[:, None, :]
-        out[..., 12] = c * dx + sn * dy  # own desired-position error in the robot frame
-        out[..., 13] = -sn * dx + c * dy
-        out[..., 14] = np.sin(dpsi)
-        out[..., 15] = np.cos(dpsi)
-        out[..., 16:18] = s["velocity"] / self.v_max
-        out[..., 18:21] = _ONE_HOT
-        out[..., 21:23] = self._prev_action
-        if self.action_layer != "velocity":
-            out[..., 23:25] = s["v_d"] / self.v_max
-            out[..., 25:27] = s["v_d_dot"] / self.acc_scale
-            out[..., 27:29] = s["v_err"] / self.v_max
-        if self.action_layer == "residual":
-            out[..., 29:31] = s["v_ref_base"] / self.ref_max
-        return np.clip(out, -OBS_CLIP, OBS_CLIP).astype(np.float32)
+        st = self._stats
+        return {"IAE_P": st[:, 0].copy(), "IAE_S": st[:, 1].copy(),
+                "ITAE_P": st[:, 2].copy(), "ITAE_S": st[:, 3].copy(),
+                "RMSE_P": np.sqrt(st[:, 4] / duration), "RMSE_S": np.sqrt(st[:, 5] / duration),
+                "effort": st[:, 6].copy()}
 
 
-def _wrap_err(err: np.ndarray) -> np.ndarray:
-    err[:, 2] = geometry.wrap_angle(err[:, 2])
-    return err
+#: control-layer parameters passed (unused) to the kernel for the velocity layer
+_NO_CTRL_SCALARS = (np.ones(6), np.full(6, np.inf), np.full(2, np.inf))

@@ -53,8 +53,9 @@ MIN_SIN_BETA = 1e-6
 
 
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap an angle [rad] into [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap an angle [rad] into [-pi, pi) (the identity there, as the compiled ``wrap``)."""
+    a = np.asarray(angle)
+    return np.where((a >= -np.pi) & (a < np.pi), a, (a + np.pi) % (2.0 * np.pi) - np.pi)
 
 
 def _positions(x: object, validate: bool = True) -> np.ndarray:

@@ -146,6 +146,7 @@ class BatchSimulator:
             delta=np.zeros((n, 3, 2)),
         )
         self._coef = coefficients(self._ep.theta)
+        self._events_pending = False
         self._reset_done = False
 
     # ------------------------------------------------------------------ state views
@@ -266,6 +267,7 @@ class BatchSimulator:
         pose = pose + offsets.reshape(m, 3, 3) * np.asarray(r.init_offset)
 
         ep.step[idx] = 0
+        self._events_pending = bool(np.any(ep.payload_at >= 0))
         s = self._state
         s[0][idx], s[1][idx] = pose[..., 0], pose[..., 1]
         s[2][idx] = wrap_angle(pose[..., 2])
@@ -302,16 +304,24 @@ class BatchSimulator:
             raise InputError(f"v_ref must have shape ({n}, 3, 2), got {v_ref.shape}")
         if not np.isfinite(v_ref).all():
             raise InputError("v_ref contains NaN or inf")
+        self.apply_events()
         ep = self._ep
+        total = ep.delta if delta is None else ep.delta + as_finite_array(delta, "delta")
+        rk4_step(self._state, v_ref, self._ref_max, total, self._coef, self._a, self.dt,
+                 self.substeps, self._limits)
+        ep.step += 1
+
+    def apply_events(self) -> None:
+        """Apply the payload events due at this step (before it is integrated)."""
+        ep = self._ep
+        if not self._events_pending:
+            return
         events = ep.step == ep.payload_at
         if events.any():
             sel = np.flatnonzero(events)
             ep.theta[np.ix_(sel, range(3), PAYLOAD_THETA_INDICES)] *= ep.payload_factor[sel, None, None]
             self._refresh_coefficients()
-        total = ep.delta if delta is None else ep.delta + as_finite_array(delta, "delta")
-        rk4_step(self._state, v_ref, self._ref_max, total, self._coef, self._a, self.dt,
-                 self.substeps, self._limits)
-        ep.step += 1
+        self._events_pending = bool(np.any(ep.payload_at > ep.step))
 
     @property
     def diverged(self) -> np.ndarray:
@@ -335,11 +345,19 @@ class BatchSimulator:
         measure() twice in one step returns the same numbers.
         """
         pose, vel = self.pose, self.velocity
-        r = self.randomization
-        if r.has_noise:
-            ep = self._ep
-            z = normal(ep.seed, ep.episode, ep.step, STREAM_NOISE, 15).reshape(-1, 3, 5)
-            pose = pose + z[..., :3] * np.asarray(r.pose_noise)
+        noise = self.measurement_noise()
+        if noise is not None:
+            pose = pose + noise[..., :3]
             pose[..., 2] = wrap_angle(pose[..., 2])
-            vel = vel + z[..., 3:] * np.asarray(r.vel_noise)
+            vel = vel + noise[..., 3:]
         return pose, vel
+
+    def measurement_noise(self, ahead: int = 0) -> np.ndarray | None:
+        """(N, 3, 5) sensor noise [x, y, psi, u, w] of the step ``ahead`` steps from now
+        (each formation's (seed, episode, step + ahead)), or None without noise."""
+        r = self.randomization
+        if not r.has_noise:
+            return None
+        ep = self._ep
+        z = normal(ep.seed, ep.episode, ep.step + ahead, STREAM_NOISE, 15).reshape(-1, 3, 5)
+        return z * np.array([*r.pose_noise, *r.vel_noise])

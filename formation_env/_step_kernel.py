@@ -1,0 +1,205 @@
+"""The environment step as one compiled call (see :class:`formation_env.core.FormationCore`).
+
+A step of N formations is: map the normalised actions to v_ref, integrate the robots
+(:func:`formation_env._kernels.rk4_inplace`), then for each formation measure, run the
+planning layer, K, and (compensation / residual action layers) the control layer, J^-1,
+eq. 2, the v_d difference and the baseline compensator, and write observation, reward,
+termination and the running indexes. Every equation is the one compiled function that the
+numpy APIs use too (:mod:`formation_env._geometry_kernel`, :mod:`formation_env._planning_kernel`,
+:mod:`baselines._kernels`); this module only wires them and holds the RL-specific parts
+(observation layout, reward). Done in Python, the same step made ~60 small numpy calls
+per step: ~300 us at N = 1.
+
+``baselines._kernels`` is imported here (the env runs the baseline layers for the
+compensation and residual action layers); this module is itself imported lazily by the core.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from baselines._kernels import compensate, control_law, differentiate, formation_error, robot_velocities
+from formation_env._geometry_kernel import degenerate, forward, inverse, norm2, wrap
+from formation_env._kernels import rk4_inplace
+from formation_env._planning_kernel import path_pose, shape_point
+
+# action layers (formation_env.core.ACTION_LAYERS, in that order)
+VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
+
+# layout of the float64 configuration vector ``cfg`` (built by FormationCore)
+DT, W_POSE, W_SHAPE, W_VELOCITY, W_EFFORT, W_FAILURE = 0, 1, 2, 3, 4, 5
+COLLISION, DIVERGENCE, MAX_CYCLES, LAYER, SUBSTEPS, OBS_CLIP = 6, 7, 8, 9, 10, 11
+RES_SCALE, V_MAX, ACC_SCALE = 12, 14, 16  # pairs [u, w]
+ERR_SCALE, QDOT_SCALE = 18, 24  # six each
+CFG_SIZE = 30
+
+# error codes returned by the kernel
+OK, BAD_ACTION, PATH_STOPPED = 0, 1, 2
+
+
+@nb.njit(cache=True, inline="always")
+def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
+    obs[n, i, k] = min(max(value, -clip), clip)
+
+
+@nb.njit(cache=True)
+def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, a, limits, noise,
+             plan, ctrl, comp, buf, obs, reward, flags, stats):  # pragma: no cover - compiled
+    """One env step (``stepping``) or the observation after a reset of the ``active`` formations.
+
+    Args:
+        stepping: advance every formation by Ts first (else only observe ``active`` ones).
+        active: (N,) bool, formations to observe when not stepping.
+        action: (N, 3, 2) normalised actions (read when stepping).
+        cfg: (CFG_SIZE,) configuration, see the layout constants.
+        state, steps, ref_max, delta, coef, a, limits: the simulator's arrays (5, N, 3),
+            (N,) int64 steps since reset, (N, 3, 2), (N, 3, 2), (N, 3, 6), (N, 3), (4,).
+        noise: (N, 3, 5) measurement noise [x, y, psi, u, w] of this step (zeros: none).
+        plan: (offset, velocity, amplitude, frequency, phase, times, shapes, transition).
+        ctrl: (kappa (6,), saturation (6,), v_d_dot clip (2,), prev v_d (N, 3, 2)).
+        comp: (kind, theta^ (N, 3, 6), bounds (N, 2, 3, 6), adapt (12,), gains (4,)).
+        buf: named (N, ...) signal buffers written here: pose (N, 3, 3), velocity (N, 3, 2),
+            q, q_des, q_des_dot, q_err (N, 6), v_d, v_d_dot, v_err, v_ref_base, v_ref,
+            prev_action (N, 3, 2).
+        obs: (N, 3, D) float32 output; reward: (N, 3) output.
+        flags: (N, 5) bool output [terminated, truncated, collision, diverged, degenerate].
+        stats: (N, 7) running [IAE_P, IAE_S, ITAE_P, ITAE_S, SSE_P, SSE_S, effort].
+    Returns:
+        OK, BAD_ACTION (a non-finite action; nothing was changed) or PATH_STOPPED.
+    """
+    n_form = state.shape[1]
+    dt = cfg[DT]
+    layer = int(cfg[LAYER])
+    clip = cfg[OBS_CLIP]
+    pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, v_ref, prev_a = buf
+    offset, velocity, amp, freq, phase, times, shapes, transition = plan
+    kappa, sat, rate_clip, prev_vd = ctrl
+    kind, theta, bounds, adapt, gains = comp
+    if stepping:
+        for n in range(n_form):
+            for i in range(3):
+                for j in range(2):
+                    if not math.isfinite(action[n, i, j]):
+                        return BAD_ACTION
+        for n in range(n_form):
+            for i in range(3):
+                for j in range(2):
+                    u = min(max(action[n, i, j], -1.0), 1.0)
+                    if layer == RESIDUAL:
+                        r = v_base[n, i, j] + u * cfg[RES_SCALE + j]
+                    else:
+                        r = u * ref_max[n, i, j]
+                    v_ref[n, i, j] = min(max(r, -ref_max[n, i, j]), ref_max[n, i, j])
+                    prev_a[n, i, j] = u
+        m = n_form * 3
+        rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2),
+                    delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits)
+    code = OK
+    x = np.empty(6)
+    cpsi = np.empty(3)
+    spsi = np.empty(3)
+    q_dot_ref = np.empty(6)
+    for n in range(n_form):
+        if stepping:
+            steps[n] += 1
+        elif not active[n]:
+            continue
+        # a non-finite state (an unstable loop without limits) is zeroed: the episode ends
+        finite = True
+        for c in range(5):
+            for i in range(3):
+                finite = finite and math.isfinite(state[c, n, i])
+        if not finite:
+            state[:, n, :] = 0.0
+        # measurement
+        for i in range(3):
+            for c in range(3):
+                pose[n, i, c] = state[c, n, i] + noise[n, i, c]
+            if noise[n, i, 2] != 0.0:
+                pose[n, i, 2] = wrap(pose[n, i, 2])
+            vel[n, i, 0] = state[3, n, i] + noise[n, i, 3]
+            vel[n, i, 1] = state[4, n, i] + noise[n, i, 4]
+            x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
+            cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
+        r6 = forward(x[0], x[1], x[2], x[3], x[4], x[5])
+        for j in range(6):
+            q[n, j] = r6[j]
+        degen = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
+        # planning layer at t = steps Ts (never drifts)
+        t = steps[n] * dt
+        if not path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n]):
+            code = PATH_STOPPED
+        shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
+        formation_error(q_des[n], q[n], q_err[n])
+        if layer != VELOCITY:  # control layer, conversion, compensation (the baseline's)
+            control_law(q[n], q_des[n], q_des_dot[n], kappa, sat, q_dot_ref)
+            robot_velocities(q[n], q_dot_ref, cpsi, spsi, a[n], v_d[n])
+            differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
+            for i in range(3):
+                for j in range(2):
+                    v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
+            if layer == RESIDUAL:
+                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], dt, gains, v_base[n])
+        # observation (layout: the PettingZoo env's docstring)
+        xd = inverse(q_des[n, 0], q_des[n, 1], q_des[n, 2], q_des[n, 3], q_des[n, 4], q_des[n, 5])
+        # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
+        c_path, s_path = math.sin(q_des[n, 2]), math.cos(q_des[n, 2])
+        for i in range(3):
+            for j in range(6):
+                _put(obs, n, i, j, q_err[n, j] / cfg[ERR_SCALE + j], clip)
+                _put(obs, n, i, 6 + j, q_des_dot[n, j] / cfg[QDOT_SCALE + j], clip)
+            dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
+            _put(obs, n, i, 12, cpsi[i] * dx + spsi[i] * dy, clip)  # own position error,
+            _put(obs, n, i, 13, -spsi[i] * dx + cpsi[i] * dy, clip)  # robot frame
+            # sin, cos of (path heading - own heading), by the difference formulas
+            obs[n, i, 14] = s_path * cpsi[i] - c_path * spsi[i]
+            obs[n, i, 15] = c_path * cpsi[i] + s_path * spsi[i]
+            for j in range(2):
+                _put(obs, n, i, 16 + j, vel[n, i, j] / cfg[V_MAX + j], clip)
+                obs[n, i, 21 + j] = prev_a[n, i, j]
+            for j in range(3):
+                obs[n, i, 18 + j] = 1.0 if i == j else 0.0
+            if layer != VELOCITY:
+                for j in range(2):
+                    _put(obs, n, i, 23 + j, v_d[n, i, j] / cfg[V_MAX + j], clip)
+                    _put(obs, n, i, 25 + j, v_d_dot[n, i, j] / cfg[ACC_SCALE + j], clip)
+                    _put(obs, n, i, 27 + j, v_err[n, i, j] / cfg[V_MAX + j], clip)
+            if layer == RESIDUAL:
+                for j in range(2):
+                    _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)
+        flags[n, 4] = degen
+        if not stepping:
+            continue
+        # reward, episode end and running indexes
+        e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
+        e_s = math.sqrt(q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2)
+        d_min = math.inf
+        for i in range(3):
+            k = (i + 1) % 3
+            d_min = min(d_min, norm2(state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]))
+        collision = d_min < cfg[COLLISION]
+        diverged = (not finite) or e_p + e_s > cfg[DIVERGENCE] or degen
+        terminated = collision or diverged
+        flags[n, 0] = terminated
+        flags[n, 1] = steps[n] >= cfg[MAX_CYCLES] and not terminated
+        flags[n, 2] = collision
+        flags[n, 3] = diverged
+        effort = 0.0
+        for i in range(3):
+            cost = cfg[W_POSE] * e_p + cfg[W_SHAPE] * e_s
+            cost += cfg[W_EFFORT] * (prev_a[n, i, 0] ** 2 + prev_a[n, i, 1] ** 2)
+            if layer != VELOCITY:
+                cost += cfg[W_VELOCITY] * norm2(v_err[n, i, 0], v_err[n, i, 1])
+            reward[n, i] = -dt * cost - (cfg[W_FAILURE] if terminated else 0.0)
+            effort += v_ref[n, i, 0] ** 2 + v_ref[n, i, 1] ** 2
+        stats[n, 0] += dt * e_p
+        stats[n, 1] += dt * e_s
+        stats[n, 2] += dt * t * e_p
+        stats[n, 3] += dt * t * e_s
+        stats[n, 4] += dt * (e_p * e_p)
+        stats[n, 5] += dt * (e_s * e_s)
+        stats[n, 6] += dt * (effort / 3.0)
+    return code
