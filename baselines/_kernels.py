@@ -14,18 +14,16 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from formation_env._geometry_kernel import inverse_jacobian_apply, wrap
-
-_jit = nb.njit(cache=True, inline="always")
+from formation_env._jit import inline, jit
 
 # compensator kinds (baselines.compensation.COMPENSATORS, in that order)
 NONE, FIXED, ADAPTIVE = 0, 1, 2
 
 
-@_jit
+@inline
 def formation_error(q_des, q, err):  # pragma: no cover - compiled
     """err = q_des - q (6,) with the heading difference wrapped to [-pi, pi)."""
     for j in range(6):
@@ -33,7 +31,7 @@ def formation_error(q_des, q, err):  # pragma: no cover - compiled
     err[2] = wrap(err[2])
 
 
-@_jit
+@inline
 def control_law(q, q_des, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover - compiled
     """Eq. 6: q_dot_ref = q_des_dot + clip(kappa q_err, -sat, sat) (sat = inf: no
     saturation); q_err is left in q_dot_ref's place first."""
@@ -43,7 +41,7 @@ def control_law(q, q_des, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover
         q_dot_ref[j] = q_des_dot[j] + fb
 
 
-@_jit
+@inline
 def robot_velocities(q, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - compiled
     """x_dot = J^-1(q) q_dot_ref, then eq. 2 per robot i: u_d = cos psi x' + sin psi y',
     w_d = (-sin psi x' + cos psi y') / a_i, into v_d (3, 2); cpsi, spsi (3,): cos and sin of
@@ -55,7 +53,7 @@ def robot_velocities(q, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - co
         v_d[i, 1] = (-s * xd[2 * i] + c * xd[2 * i + 1]) / a[i]
 
 
-@_jit
+@inline
 def differentiate(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
     """Backward difference (v_d - prev) / dt clipped to +-clip, 0 where prev is NaN (first
     step after a reset); then prev = v_d. All (3, 2)."""
@@ -66,7 +64,15 @@ def differentiate(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
             prev[i, j] = v_d[i, j]
 
 
-@_jit
+@inline
+def _tanh(x):  # pragma: no cover - compiled
+    """tanh x as (e - 1) / (e + 1), e = exp(2x) (x capped at 20, where tanh is 1 in float64):
+    error < 3e-16, and 4x cheaper than math.tanh here (it was a tenth of the env step)."""
+    e = math.exp(2.0 * min(x, 20.0))
+    return (e - 1.0) / (e + 1.0)
+
+
+@inline
 def regressor(v_d, v_d_dot, v, gains):  # pragma: no cover - compiled
     """The nonzero entries of one robot's G (2, 6), eq. 9 = G theta^:
 
@@ -76,12 +82,12 @@ def regressor(v_d, v_d_dot, v, gains):  # pragma: no cover - compiled
     s = v_d_dot + T(v_d - v), T(e) = l tanh(k / l e); gains = [k_u, k_w, l_u, l_w]; v_d,
     v_d_dot, v: (2,). Returns (s_u, s_w, G02, G12, G03, G14, G15)."""
     u_d, w_d, u, w = v_d[0], v_d[1], v[0], v[1]
-    s_u = v_d_dot[0] + gains[2] * math.tanh(gains[0] / gains[2] * (u_d - u))
-    s_w = v_d_dot[1] + gains[3] * math.tanh(gains[1] / gains[3] * (w_d - w))
+    s_u = v_d_dot[0] + gains[2] * _tanh(gains[0] / gains[2] * (u_d - u))
+    s_w = v_d_dot[1] + gains[3] * _tanh(gains[1] / gains[3] * (w_d - w))
     return s_u, s_w, -w_d * w, u_d * w - u * w_d, u_d, u * w_d, w_d
 
 
-@_jit
+@inline
 def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
     """The compensation layer of one formation into v_ref (3, 2): v_d ("none"), eq. 9 with
     theta^ (3, 6) ("fixed"), or eq. 9 then the normalised, projected update of eq. 10
@@ -111,31 +117,31 @@ def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  
 
 
 # ------------------------------------------------------------------ batch loops (numpy API)
-@nb.njit(cache=True)
+@jit
 def error_batch(q_des, q, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
         formation_error(q_des[n], q[n], out[n])
 
 
-@nb.njit(cache=True)
+@jit
 def control_batch(q, q_des, q_des_dot, kappa, sat, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
         control_law(q[n], q_des[n], q_des_dot[n], kappa, sat, out[n])
 
 
-@nb.njit(cache=True)
+@jit
 def velocities_batch(q, q_dot_ref, psi, a, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
         robot_velocities(q[n], q_dot_ref[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
 
 
-@nb.njit(cache=True)
+@jit
 def differentiate_batch(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
     for n in range(v_d.shape[0]):
         differentiate(v_d[n], prev[n], dt, clip, rate[n])
 
 
-@nb.njit(cache=True)
+@jit
 def regressor_batch(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
     """v_d, v_d_dot, v: (M, 2); G: (M, 2, 6)."""
     G[:] = 0.0
@@ -145,7 +151,7 @@ def regressor_batch(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
         G[m, 1, 1], G[m, 1, 2], G[m, 1, 4], G[m, 1, 5] = s_w, g12, g14, g15
 
 
-@nb.njit(cache=True)
+@jit
 def compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
     for n in range(v_d.shape[0]):
         compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], dt, gains, v_ref[n])

@@ -4,10 +4,11 @@
 
 * single env: ``formation_env.parallel_env`` steps/s (one step = all 3 agents act once,
   dict API included, auto-reset on episode end) against mpe2 ``simple_spread_v3``
-  (3 agents, the same loop);
+  (3 agents, the same loop); random actions drawn up front for both;
 * batched: ``formation_env.sb3.make_vec_env(N)`` env-steps/s (one env-step = one formation
   of 3 robots advances Ts; the VecEnv does 3 N robot slots) against VMAS ``navigation``
-  (3 agents, CPU, 1 torch thread, same N). Peers: ``pip install mpe2 vmas`` (bench extras).
+  (3 agents, CPU, 1 torch thread, same N; ours is single-threaded too), random actions
+  drawn up front for both. Peers: ``pip install mpe2 vmas`` (bench extras).
 
 Figures are medians over several windows; quote the ratios, measured back to back.
 """
@@ -28,15 +29,23 @@ import formation_env  # noqa: E402
 from formation_env.sb3 import make_vec_env  # noqa: E402
 
 
+_POOL = 64  # random action sets sampled up front and cycled through, as for the peers
+
+
 def parallel_rate(seconds: float, layer: str) -> float:
     env = formation_env.parallel_env(action_layer=layer)
     env.reset(seed=0)
-    actions = {a: np.zeros(2, np.float32) for a in env.possible_agents}
+    rng = np.random.default_rng(0)
+    pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents}
+            for _ in range(_POOL)]
+    count = 0
 
     def step() -> int:
+        nonlocal count
         if not env.agents:
             env.reset()
-        env.step(actions)
+        env.step(pool[count % _POOL])
+        count += 1
         return 1
 
     return _median_rate(step, seconds, 5)
@@ -46,10 +55,14 @@ def vec_rate(n: int, seconds: float, layer: str) -> float:
     venv = make_vec_env(n, action_layer=layer)
     venv.seed(0)
     venv.reset()
-    actions = np.zeros((3 * n, 2), np.float32)
+    rng = np.random.default_rng(0)
+    pool = [rng.uniform(-1, 1, (3 * n, 2)).astype(np.float32) for _ in range(8)]
+    count = 0
 
     def step() -> int:
-        venv.step(actions)
+        nonlocal count
+        venv.step(pool[count % len(pool)])  # auto-resets every 600 steps, as in training
+        count += 1
         return n
 
     return _median_rate(step, seconds, 5)

@@ -10,22 +10,20 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from formation_env._jit import inline, jit
 from formation_env.geometry import MIN_DISTANCE, MIN_SIN_BETA
 
-_jit = nb.njit(cache=True, inline="always")
 
-
-@_jit
+@inline
 def norm2(x, y):  # pragma: no cover - compiled
     """sqrt(x^2 + y^2). Not math.hypot: that guards against overflow we cannot reach (metres)
     and costs ~10x more; it was the largest item of the env step after the trig calls."""
     return math.sqrt(x * x + y * y)
 
 
-@_jit
+@inline
 def wrap(angle):  # pragma: no cover - compiled
     """Angle [rad] wrapped into [-pi, pi); the identity there (the float modulo costs ~15 ns
     and is called five times per formation and step, so it is skipped when it can be)."""
@@ -34,7 +32,7 @@ def wrap(angle):  # pragma: no cover - compiled
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@_jit
+@inline
 def forward(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     """K (eqs. 3-4): robot points (m) to (xF, yF, psiF, pF, qF, betaF). betaF is
     atan2(|d2 x d3|, d2 . d3), eq. 4's arccos without its domain and precision trouble."""
@@ -47,7 +45,7 @@ def forward(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
             norm2(d2x, d2y), norm2(d3x, d3y), math.atan2(abs(cross), dot))
 
 
-@_jit
+@inline
 def degenerate(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     """Coincident (< MIN_DISTANCE) or collinear (|sin beta| < MIN_SIN_BETA) robots."""
     d2x, d2y = x1 - x0, y1 - y0
@@ -58,7 +56,7 @@ def degenerate(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     return abs(d2x * d3y - d2y * d3x) < MIN_SIN_BETA * max(p * q, MIN_DISTANCE * MIN_DISTANCE)
 
 
-@_jit
+@inline
 def _local(p, q, beta):  # pragma: no cover - compiled
     """The triangle in its own frame (eq. 5): with A, B = d2 + d3 in a frame where d2 lies
     along the first axis, the median length m = 2 hF = |(A, B)| [m] and alpha = angle
@@ -71,7 +69,7 @@ def _local(p, q, beta):  # pragma: no cover - compiled
     return A, B, cb, sb, m, sa, ca, sb * ca - cb * sa, cb * ca + sb * sa
 
 
-@_jit
+@inline
 def inverse(xf, yf, psi, p, q, beta):  # pragma: no cover - compiled
     """K^-1 (eq. 5): (xF, yF, psiF, pF, qF, betaF) to robot points (x1, y1, x2, y2, x3, y3),
     R1 -> R2 -> R3 counter-clockwise."""
@@ -84,7 +82,7 @@ def inverse(xf, yf, psi, p, q, beta):  # pragma: no cover - compiled
             xf + lx2 * c + ly2 * s, yf - lx2 * s + ly2 * c)
 
 
-@_jit
+@inline
 def inverse_jacobian_apply(q, qd):  # pragma: no cover - compiled
     """x_dot = J^-1(q) qd, J^-1 = dx/dq of :func:`inverse` (Section III-A), without forming
     the matrix: q, qd (6,) arrays [xF yF psiF pF qF betaF]; returns (x1', y1', ..., y3')."""
@@ -112,7 +110,7 @@ def inverse_jacobian_apply(q, qd):  # pragma: no cover - compiled
             qd[1] + (-lx2 * c - ly2 * s) * w - dlx2 * s + dly2 * c)
 
 
-@_jit
+@inline
 def inverse_jacobian(q, out):  # pragma: no cover - compiled
     """J^-1(q) into ``out`` (6, 6), column k = J^-1 e_k (rows x = [x1 y1 x2 y2 x3 y3],
     columns q = [xF yF psiF pF qF betaF])."""
@@ -126,7 +124,7 @@ def inverse_jacobian(q, out):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------ batch loops (numpy API)
-@nb.njit(cache=True)
+@jit
 def map_batch(inverse_map, x, out):  # pragma: no cover - compiled
     """out[n] = K(x[n]) (inverse_map False) or K^-1(x[n]) (True), rows of 6."""
     for n in range(x.shape[0]):
@@ -139,13 +137,13 @@ def map_batch(inverse_map, x, out):  # pragma: no cover - compiled
             out[n, j] = r[j]
 
 
-@nb.njit(cache=True)
+@jit
 def inverse_jacobian_batch(q, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
         inverse_jacobian(q[n], out[n])
 
 
-@nb.njit(cache=True)
+@jit
 def degenerate_batch(x, out):  # pragma: no cover - compiled
     for n in range(x.shape[0]):
         out[n] = degenerate(x[n, 0], x[n, 1], x[n, 2], x[n, 3], x[n, 4], x[n, 5])

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from formation_env._geometry_kernel import wrap
+from formation_env._jit import inline, jit
 
 #: Robots integrated side by side. RK4's four stages are a chain of dependent operations;
 #: integrating one robot at a time leaves the CPU waiting on that chain (~70 ns per robot
@@ -20,7 +20,7 @@ BLOCK = 64
 TAYLOR_MAX_ANGLE = 0.1
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _derivative(cs, sn, u, w, u_ref, w_ref, c0, c1, c2, c3, c4, c5, a, L0, L1, L2, L3):  # pragma: no cover
     """(dx, dy, du, dw) of eq. 1 + eq. 8 for one robot at heading (cos, sin) = (cs, sn);
     dpsi = w. c = coefficients(theta); L0..L3 = [u, w, du, dw] maxima."""
@@ -35,7 +35,7 @@ def _derivative(cs, sn, u, w, u_ref, w_ref, c0, c1, c2, c3, c4, c5, a, L0, L1, L
     return u * cs - a * w * sn, u * sn + a * w * cs, du, dw
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _rotate(cs, sn, d, exact):  # pragma: no cover - compiled
     """(cos, sin) of psi + d from those of psi. Unless ``exact``, |d| < TAYLOR_MAX_ANGLE is
     guaranteed by the caller and cos d, sin d come from their Taylor series to the d^8 /
@@ -49,7 +49,7 @@ def _rotate(cs, sn, d, exact):  # pragma: no cover - compiled
     return cs * cd - sn * sd, sn * cd + cs * sd
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _substeps(X, Y, P, U, W, CS, SN, UR, WR, C, A, n, h, substeps, L0, L1, L2, L3, exact):  # pragma: no cover
     """``substeps`` RK4 steps of size h for the first n robots of a block (arrays (BLOCK,),
     C (6, BLOCK)). Called with a literal ``exact`` so that each call site compiles to a
@@ -79,7 +79,7 @@ def _substeps(X, Y, P, U, W, CS, SN, UR, WR, C, A, n, h, substeps, L0, L1, L2, L
             W[k] = min(max(w + s6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]), -L1), L1)
 
 
-@nb.njit(cache=True)
+@jit
 def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim):  # pragma: no cover
     """Advance ``state`` (5, M) in place by dt with ``substeps`` RK4 steps (ZOH input).
 

@@ -11,15 +11,12 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
-
 from formation_env._geometry_kernel import wrap
+from formation_env._jit import inline, jit
 from formation_env.planning import MIN_PATH_SPEED
 
-_jit = nb.njit(cache=True, inline="always")
 
-
-@_jit
+@inline
 def _axis(offset, velocity, amp, freq, phase, n, i, t):  # pragma: no cover - compiled
     """Position, velocity, acceleration of axis i (0: x, 1: y) of formation n's centroid."""
     pos, vel, acc = offset[n, i] + velocity[n, i] * t, velocity[n, i], 0.0
@@ -33,7 +30,7 @@ def _axis(offset, velocity, amp, freq, phase, n, i, t):  # pragma: no cover - co
     return pos, vel, acc
 
 
-@_jit
+@inline
 def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - compiled
     """Centroid (x, y) [m], (x', y') [m/s], (x'', y'') [m/s^2] of formation n at t [s]:
     c(t) = offset + velocity t + sum_k A_k sin(w_k t + phi_k) per axis."""
@@ -42,7 +39,7 @@ def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - 
     return px, py, vx, vy, ax, ay
 
 
-@_jit
+@inline
 def path_pose(offset, velocity, amp, freq, phase, n, t, q, qdot):  # pragma: no cover
     """P_Fd = [xFd, yFd, psiFd] into q[0:3] and its rate into qdot[0:3]; psiFd =
     atan2(x', y') (= pi/2 - atan2(y', x'), wrapped), psiFd_dot = -(x' y'' - y' x'') /
@@ -56,7 +53,7 @@ def path_pose(offset, velocity, amp, freq, phase, n, t, q, qdot):  # pragma: no 
     return ok
 
 
-@_jit
+@inline
 def shape_point(times, shapes, transition, n, t, q, qdot):  # pragma: no cover - compiled
     """S_Fd = [pFd, qFd, betaFd] into q[3:6] and its rate into qdot[3:6]: steps at the
     switch times (right-continuous, rate 0) or, with transition T > 0, quintic smoothsteps
@@ -81,14 +78,14 @@ def shape_point(times, shapes, transition, n, t, q, qdot):  # pragma: no cover -
 
 
 # ------------------------------------------------------------------ batch loops (numpy API)
-@nb.njit(cache=True)
+@jit
 def path_batch(offset, velocity, amp, freq, phase, t, pos, vel, acc):  # pragma: no cover
     for n in range(t.shape[0]):
         r = path_point(offset, velocity, amp, freq, phase, n, t[n])
         pos[n, 0], pos[n, 1], vel[n, 0], vel[n, 1], acc[n, 0], acc[n, 1] = r
 
 
-@nb.njit(cache=True)
+@jit
 def pose_batch(offset, velocity, amp, freq, phase, t, q, qdot):  # pragma: no cover
     """Returns the first formation whose path speed vanishes at its t, or -1."""
     bad = -1
@@ -98,7 +95,7 @@ def pose_batch(offset, velocity, amp, freq, phase, t, q, qdot):  # pragma: no co
     return bad
 
 
-@nb.njit(cache=True)
+@jit
 def shape_batch(times, shapes, transition, t, q, qdot):  # pragma: no cover
     for n in range(t.shape[0]):
         shape_point(times, shapes, transition, n, t[n], q[n], qdot[n])

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from baselines._kernels import compensate, control_law, differentiate, formation_error, robot_velocities
 from formation_env._geometry_kernel import degenerate, forward, inverse, norm2, wrap
+from formation_env._jit import inline, jit
 from formation_env._kernels import rk4_inplace
 from formation_env._planning_kernel import path_pose, shape_point
 
@@ -32,20 +32,21 @@ VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
 # layout of the float64 configuration vector ``cfg`` (built by FormationCore)
 DT, W_POSE, W_SHAPE, W_VELOCITY, W_EFFORT, W_FAILURE = 0, 1, 2, 3, 4, 5
 COLLISION, DIVERGENCE, MAX_CYCLES, LAYER, SUBSTEPS, OBS_CLIP = 6, 7, 8, 9, 10, 11
-RES_SCALE, V_MAX, ACC_SCALE = 12, 14, 16  # pairs [u, w]
-ERR_SCALE, QDOT_SCALE = 18, 24  # six each
+# observation scales are stored as their reciprocals (a multiply, not a divide, per entry)
+RES_SCALE, INV_V_MAX, INV_ACC_SCALE = 12, 14, 16  # pairs [u, w]
+INV_ERR_SCALE, INV_QDOT_SCALE = 18, 24  # six each
 CFG_SIZE = 30
 
 # error codes returned by the kernel
 OK, BAD_ACTION, PATH_STOPPED = 0, 1, 2
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
     obs[n, i, k] = min(max(value, -clip), clip)
 
 
-@nb.njit(cache=True)
+@jit
 def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, a, limits, noise,
              plan, ctrl, comp, buf, obs, reward, flags, stats):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations.
@@ -149,8 +150,8 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
         c_path, s_path = math.sin(q_des[n, 2]), math.cos(q_des[n, 2])
         for i in range(3):
             for j in range(6):
-                _put(obs, n, i, j, q_err[n, j] / cfg[ERR_SCALE + j], clip)
-                _put(obs, n, i, 6 + j, q_des_dot[n, j] / cfg[QDOT_SCALE + j], clip)
+                _put(obs, n, i, j, q_err[n, j] * cfg[INV_ERR_SCALE + j], clip)
+                _put(obs, n, i, 6 + j, q_des_dot[n, j] * cfg[INV_QDOT_SCALE + j], clip)
             dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
             _put(obs, n, i, 12, cpsi[i] * dx + spsi[i] * dy, clip)  # own position error,
             _put(obs, n, i, 13, -spsi[i] * dx + cpsi[i] * dy, clip)  # robot frame
@@ -158,15 +159,15 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
             obs[n, i, 14] = s_path * cpsi[i] - c_path * spsi[i]
             obs[n, i, 15] = c_path * cpsi[i] + s_path * spsi[i]
             for j in range(2):
-                _put(obs, n, i, 16 + j, vel[n, i, j] / cfg[V_MAX + j], clip)
+                _put(obs, n, i, 16 + j, vel[n, i, j] * cfg[INV_V_MAX + j], clip)
                 obs[n, i, 21 + j] = prev_a[n, i, j]
             for j in range(3):
                 obs[n, i, 18 + j] = 1.0 if i == j else 0.0
             if layer != VELOCITY:
                 for j in range(2):
-                    _put(obs, n, i, 23 + j, v_d[n, i, j] / cfg[V_MAX + j], clip)
-                    _put(obs, n, i, 25 + j, v_d_dot[n, i, j] / cfg[ACC_SCALE + j], clip)
-                    _put(obs, n, i, 27 + j, v_err[n, i, j] / cfg[V_MAX + j], clip)
+                    _put(obs, n, i, 23 + j, v_d[n, i, j] * cfg[INV_V_MAX + j], clip)
+                    _put(obs, n, i, 25 + j, v_d_dot[n, i, j] * cfg[INV_ACC_SCALE + j], clip)
+                    _put(obs, n, i, 27 + j, v_err[n, i, j] * cfg[INV_V_MAX + j], clip)
             if layer == RESIDUAL:
                 for j in range(2):
                     _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)

@@ -27,6 +27,7 @@ import numpy as np
 
 from formation_env import geometry
 from formation_env.errors import ConfigError, InputError
+from formation_env.planning import FormationPlan, PlanTable
 from formation_env.rng import entropy_seed
 from formation_env.robots import RobotParams
 from formation_env.scenarios import Scenario, get_scenario
@@ -131,7 +132,7 @@ class FormationCore:
         self.estimate_error = float(estimate_error)
         self._controller = self._make_controller() if action_layer != "velocity" else None
         self.obs_dim = {"velocity": 23, "compensation": 29, "residual": 31}[action_layer]
-        self._plan = None
+        self._plans: PlanTable | None = None
         n = self.n
         # buffers the step kernel writes (formation_env._step_kernel.env_step's ``buf``)
         self._buf = (np.zeros((n, 3, 3)), np.zeros((n, 3, 2)), *(np.zeros((n, 6)) for _ in range(4)),
@@ -160,10 +161,10 @@ class FormationCore:
             self.collision_distance, self.divergence_error, self.max_cycles,
             ACTION_LAYERS.index(self.action_layer), self.sim.substeps, OBS_CLIP)
         cfg[k.RES_SCALE:k.RES_SCALE + 2] = self.residual_scale
-        cfg[k.V_MAX:k.V_MAX + 2] = self.v_max
-        cfg[k.ACC_SCALE:k.ACC_SCALE + 2] = self.acc_scale
-        cfg[k.ERR_SCALE:k.ERR_SCALE + 6] = _ERR_SCALE
-        cfg[k.QDOT_SCALE:k.QDOT_SCALE + 6] = _QDOT_SCALE
+        cfg[k.INV_V_MAX:k.INV_V_MAX + 2] = 1.0 / self.v_max
+        cfg[k.INV_ACC_SCALE:k.INV_ACC_SCALE + 2] = 1.0 / self.acc_scale
+        cfg[k.INV_ERR_SCALE:k.INV_ERR_SCALE + 6] = 1.0 / _ERR_SCALE
+        cfg[k.INV_QDOT_SCALE:k.INV_QDOT_SCALE + 6] = 1.0 / _QDOT_SCALE
         return cfg
 
     # ------------------------------------------------------------------ construction
@@ -190,6 +191,11 @@ class FormationCore:
     def _plan_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._plan(t)
 
+    @property
+    def _plan(self) -> FormationPlan | None:
+        """The formations' current plans (None before the first reset)."""
+        return None if self._plans is None else self._plans.plan
+
     # ------------------------------------------------------------------ reset
     def set_scenario(self, scenario: str | Scenario) -> None:
         """Switch scenario (takes effect at the next reset of each formation)."""
@@ -205,6 +211,12 @@ class FormationCore:
         ``seed`` s gives formation k the seed s + k; without a seed each formation continues
         its own stream (its next episode). ``options``: {"scenario": name}.
         """
+        self.restart(seed, indices, options)
+        return self._obs.copy()
+
+    def restart(self, seed: int | None = None, indices: np.ndarray | None = None,
+                options: dict[str, Any] | None = None) -> None:
+        """:meth:`reset` without copying the observations out (they are in ``_obs``)."""
         if options:
             unknown = set(options) - {"scenario"}
             if unknown:  # PettingZoo's own API test passes arbitrary options: warn, not raise
@@ -213,9 +225,9 @@ class FormationCore:
             if "scenario" in options:
                 self.set_scenario(options["scenario"])
         idx = np.arange(self.n) if indices is None else np.asarray(indices, dtype=np.int64)
-        if self._plan is None and indices is not None:
+        if self._plans is None and indices is not None:
             raise RuntimeError("the first reset must reset every formation (indices=None)")
-        if seed is None and self._plan is None:
+        if seed is None and self._plans is None:
             seed = entropy_seed()
         # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
         # seed, each formation its own next episode. The plan is drawn from the same keys.
@@ -225,10 +237,12 @@ class FormationCore:
             seed = int(seed)
             keys, episodes = np.uint64(seed) + idx.astype(np.uint64), np.zeros(idx.size, np.uint64)
         else:
-            keys, episodes = self.sim.seeds[idx], self.sim.episodes[idx] + np.uint64(1)
+            keys, episodes = self.sim._ep.seed[idx], self.sim._ep.episode[idx] + np.uint64(1)
         new_plan = self.scenario.make_plan(keys, episodes)
-        self._plan = new_plan if indices is None else self._plan.replace(idx, new_plan)
-        self._plan_arrays = (*self._plan.path._arrays(), *self._plan.shape._arrays())
+        if indices is None:
+            self._plans = PlanTable(new_plan)
+        else:
+            self._plans.write(idx, new_plan)
         q0, _ = new_plan(np.zeros(idx.size))
         x0 = geometry.inverse(q0).reshape(-1, 3, 2)
         heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
@@ -238,9 +252,12 @@ class FormationCore:
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
         self._stats[idx] = 0.0
-        active = self._everyone if indices is None else np.isin(np.arange(self.n), idx)
+        if indices is None:
+            active = self._everyone
+        else:
+            active = np.zeros(self.n, dtype=bool)
+            active[idx] = True
         self._run_kernel(False, active, self._buf[-1], ahead=0)
-        return self._obs.copy()
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -251,7 +268,17 @@ class FormationCore:
         v_ref as the module docstring says. Wrong shape or NaN/inf raise InputError (and
         nothing is advanced).
         """
-        if self._plan is None:
+        self.advance(action)
+        f = self._flags
+        info = {"collision": f[:, 2].copy(), "diverged": f[:, 3].copy(), "t": self.sim.t}
+        return self._obs.copy(), self._reward.copy(), f[:, 0].copy(), f[:, 1].copy(), info
+
+    def advance(self, action: object) -> None:
+        """:meth:`step` without building its return values: the results stay in the buffers
+        ``_obs`` (N, 3, D), ``_reward`` (N, 3) and ``_flags`` (N, 5: terminated, truncated,
+        collision, diverged, degenerate) until the next step (the faces copy what they
+        hand out)."""
+        if self._plans is None:
             raise RuntimeError("call reset() before step()")
         arr = np.asarray(action, dtype=np.float64)
         if arr.shape != (self.n, 3, 2):
@@ -259,9 +286,6 @@ class FormationCore:
                              f"[u, w]), got {arr.shape}")
         self.sim.apply_events()
         self._run_kernel(True, self._everyone, arr, ahead=1)
-        f = self._flags
-        info = {"collision": f[:, 2].copy(), "diverged": f[:, 3].copy(), "t": self.sim.t}
-        return self._obs.copy(), self._reward.copy(), f[:, 0].copy(), f[:, 1].copy(), info
 
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray, ahead: int) -> None:
         from formation_env import _step_kernel as k
@@ -270,7 +294,7 @@ class FormationCore:
         noise = sim.measurement_noise(ahead)
         code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._ep.step, sim._ref_max,
                           sim._ep.delta, sim._coef, sim._a, sim._limits,
-                          self._no_noise if noise is None else noise, self._plan_arrays,
+                          self._no_noise if noise is None else noise, self._plans.arrays,
                           self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
                           self._flags, self._stats)
         if code == k.BAD_ACTION:
@@ -296,7 +320,7 @@ class FormationCore:
         until the next step): t (N,), measured pose (N, 3, 3) and velocity (N, 3, 2), q,
         q_des, q_des_dot, q_err (N, 6), degenerate (N,); compensation and residual layers:
         v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline compensator's)."""
-        if self._plan is None:
+        if self._plans is None:
             return {}
         pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, _, _ = self._buf
         s = {"t": self.sim.t, "pose": pose, "velocity": vel, "q": q, "q_des": q_des,

@@ -126,25 +126,19 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
-        if set(actions) != set(self.agents):
-            raise InputError(f"actions must have exactly the keys {self.agents}, got {sorted(actions)}")
-        act = self._action
-        for i, agent in enumerate(self.agents):
-            a = np.asarray(actions[agent], dtype=np.float64)
-            if a.shape != (2,):
-                raise InputError(f"action of {agent} must have shape (2,), got {a.shape}")
-            act[0, i] = a
-        obs, reward, term, trunc, info = self.core.step(act)
-        self._obs = obs[0]
-        te, tr = bool(term[0]), bool(trunc[0])
+        self.core.advance(self._gather(actions))
+        core = self.core
+        self._obs = obs = core._obs[0].copy()
+        flags = core._flags[0]
+        te, tr = bool(flags[0]), bool(flags[1])
         agents = self.agents
-        observations = dict(zip(agents, self._obs, strict=True))
-        rewards = dict(zip(agents, reward[0].tolist(), strict=True))
+        observations = dict(zip(agents, obs, strict=True))
+        rewards = dict(zip(agents, core._reward[0].tolist(), strict=True))
         terminations = dict.fromkeys(agents, te)
         truncations = dict.fromkeys(agents, tr)
         if te or tr:
-            ep = {k: float(v[0]) for k, v in self.core.episode_metrics().items()}
-            ep.update(collision=bool(info["collision"][0]), diverged=bool(info["diverged"][0]))
+            ep = {k: float(v[0]) for k, v in core.episode_metrics().items()}
+            ep.update(collision=bool(flags[2]), diverged=bool(flags[3]))
             infos = {a: {"episode_metrics": ep} for a in agents}
             self.agents = []
         else:
@@ -152,6 +146,26 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _gather(self, actions: dict[str, np.ndarray]) -> np.ndarray:
+        """The three agents' actions as (1, 3, 2); clear errors for missing or extra agents
+        and wrong shapes (NaN/inf: the core)."""
+        try:
+            a0, a1, a2 = actions["robot_0"], actions["robot_1"], actions["robot_2"]
+        except (KeyError, TypeError):
+            a0 = a1 = a2 = None
+        if a0 is None or len(actions) != 3:
+            got = sorted(actions) if isinstance(actions, dict) else type(actions).__name__
+            raise InputError(f"actions must be a dict with exactly the keys {self.possible_agents}, "
+                             f"got {got}")
+        if not getattr(a0, "shape", None) == getattr(a1, "shape", None) == getattr(a2, "shape", None) == (2,):
+            for agent in self.possible_agents:  # the slow path: lists, or a bad shape
+                a = np.asarray(actions[agent], dtype=np.float64)
+                if a.shape != (2,):
+                    raise InputError(f"action of {agent} must have shape (2,), got {a.shape}")
+            a0, a1, a2 = (np.asarray(actions[a], dtype=np.float64) for a in self.possible_agents)
+        self._action[0] = (a0, a1, a2)
+        return self._action
 
     def state(self) -> np.ndarray:
         """Global state: the three agents' observations concatenated, (3 D,) float32."""

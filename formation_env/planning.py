@@ -49,6 +49,7 @@ __all__ = [
     "PAPER_SWITCH_TIMES",
     "PLAN_NAMES",
     "FormationPlan",
+    "PlanTable",
     "ShapeSchedule",
     "SinusoidPath",
     "circle_plan",
@@ -621,6 +622,53 @@ class FormationPlan:
         order = np.arange(self.num_formations)
         order[idx] = self.num_formations + np.arange(idx.size)
         return both.select(order)
+
+
+class PlanTable:
+    """A batch of plans held in writable arrays, re-planned in place formation by formation.
+
+    What a vectorised env needs when a few of its N formations reset each step:
+    :meth:`FormationPlan.replace` builds a new N-formation plan (O(N) copies, ~1 ms at
+    N = 4096), :meth:`write` overwrites the rows. :attr:`arrays` feeds the compiled
+    planning kernels; :attr:`plan` is the equivalent (immutable) FormationPlan.
+    """
+
+    def __init__(self, plan: FormationPlan) -> None:
+        self._set(plan)
+
+    def _set(self, plan: FormationPlan) -> None:
+        self.arrays = tuple(np.array(a) for a in (*plan.path._arrays(), *plan.shape._arrays()))
+        self.family = plan.family.astype(object)  # names of any length
+        self._plan: FormationPlan | None = plan
+
+    @property
+    def num_formations(self) -> int:
+        return self.arrays[0].shape[0]
+
+    def write(self, indices: np.ndarray, other: FormationPlan) -> None:
+        """Formations ``indices`` (distinct ints) now follow ``other`` (one per index)."""
+        idx = np.asarray(indices)
+        if idx.shape != (other.num_formations,):
+            raise ConfigError(f"need one index per formation of other ({other.num_formations}), "
+                              f"got shape {idx.shape}")
+        terms, switches = self.arrays[2].shape[2], self.arrays[5].shape[1]
+        if other.path.num_terms > terms or other.shape.num_switches > switches:  # rare: grow
+            self._set(FormationPlan.concatenate([self.plan, other]).select(np.arange(self.num_formations)))
+            terms, switches = self.arrays[2].shape[2], self.arrays[5].shape[1]
+        new = (*other.path.padded(terms)._arrays(), *other.shape.padded(switches)._arrays())
+        for table, rows in zip(self.arrays, new, strict=True):
+            table[idx] = rows
+        self.family[idx] = other.family
+        self._plan = None
+
+    @property
+    def plan(self) -> FormationPlan:
+        """The table as a FormationPlan (a snapshot, rebuilt after each write)."""
+        if self._plan is None:
+            a = [arr.copy() for arr in self.arrays]
+            path = SinusoidPath._trusted(**dict(zip(_PATH_FIELDS, a[:5], strict=True)))
+            self._plan = FormationPlan(path, ShapeSchedule._trusted(*a[5:]), self.family)
+        return self._plan
 
 
 # --------------------------------------------------------------------------------------

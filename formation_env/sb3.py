@@ -55,7 +55,7 @@ class FormationVecEnv(VecEnv):
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        return self._obs.copy()
+        return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions, dtype=np.float64)
@@ -65,14 +65,20 @@ class FormationVecEnv(VecEnv):
         self._actions = a.reshape(self.core.n, 3, 2)  # NaN/inf are rejected by core.step
 
     def step_wait(self):
-        obs, reward, term, trunc, info = self.core.step(self._actions)
+        core = self.core
+        core.advance(self._actions)
+        obs = core._obs
+        term, trunc = core._flags[:, 0], core._flags[:, 1]
         done = term | trunc
-        rewards = reward.astype(np.float32).reshape(-1)
+        rewards = core._reward.astype(np.float32).reshape(-1)
         dones = np.repeat(done, 3)
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        # Slots that did not finish share one empty dict (a fresh one per step): 3 N fresh
+        # dicts cost ~0.45 ms at N = 4096, a sixth of a step. SB3 only reads those infos
+        # (its wrappers copy an info before adding to it); copy one before writing into it.
+        infos: list[dict[str, Any]] = [{}] * self.num_envs
         if done.any():
             idx = np.flatnonzero(done)
-            metrics = self.core.episode_metrics()
+            metrics = core.episode_metrics()
             for k in idx:
                 ep = {name: float(v[k]) for name, v in metrics.items()}
                 for i in range(3):
@@ -81,12 +87,12 @@ class FormationVecEnv(VecEnv):
                         "TimeLimit.truncated": bool(trunc[k] and not term[k]),
                         "episode_metrics": ep,
                     }
-            obs = self.core.reset(indices=idx)
+            core.restart(indices=idx)
             for k in idx:
                 for i in range(3):
                     self.reset_infos[3 * k + i] = {}
-        self._obs = obs.reshape(self.num_envs, -1)
-        return self._obs.copy(), rewards, dones, infos
+        self._obs = obs.reshape(self.num_envs, -1).copy()
+        return self._obs, rewards, dones, infos
 
     def close(self) -> None:
         pass

@@ -50,7 +50,12 @@ class Scenario:
         n = len(seeds)
         if self.plan == "random":
             return random_plan(seeds, episodes, **self.plan_kwargs)
-        return make_plan(self.plan, n=n, **self.plan_kwargs)
+        # the same plan for every formation: built (and checked) once, then repeated
+        single = self.__dict__.get("_single_plan")
+        if single is None:
+            single = make_plan(self.plan, n=1, **self.plan_kwargs)
+            object.__setattr__(self, "_single_plan", single)
+        return single.select(np.zeros(n, dtype=np.int64))
 
     @property
     def is_random_plan(self) -> bool:

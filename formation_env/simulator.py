@@ -78,10 +78,12 @@ class Randomization:
                 raise ConfigError(f"Randomization.{name} needs lo <= hi, got {(lo, hi)}")
         if self.payload_scale[0] <= 0:
             raise ConfigError("Randomization.payload_scale must be > 0")
+        # asked every step: computed once
+        object.__setattr__(self, "_has_noise", any(self.pose_noise) or any(self.vel_noise))
 
     @property
     def has_noise(self) -> bool:
-        return any(self.pose_noise) or any(self.vel_noise)
+        return self._has_noise
 
 
 @dataclass
@@ -267,12 +269,12 @@ class BatchSimulator:
         pose = pose + offsets.reshape(m, 3, 3) * np.asarray(r.init_offset)
 
         ep.step[idx] = 0
+        self._coef[idx] = coefficients(ep.theta[idx])
         self._events_pending = bool(np.any(ep.payload_at >= 0))
         s = self._state
         s[0][idx], s[1][idx] = pose[..., 0], pose[..., 1]
         s[2][idx] = wrap_angle(pose[..., 2])
         s[3][idx], s[4][idx] = vel[..., 0], vel[..., 1]
-        self._refresh_coefficients()
 
     @staticmethod
     def _per_formation(value: np.ndarray, shape: tuple[int, ...], m: int, name: str) -> np.ndarray:
