@@ -73,11 +73,17 @@ def _local(p, q, beta):  # pragma: no cover - compiled
 def inverse(xf, yf, psi, p, q, beta):  # pragma: no cover - compiled
     """K^-1 (eq. 5): (xF, yF, psiF, pF, qF, betaF) to robot points (x1, y1, x2, y2, x3, y3),
     R1 -> R2 -> R3 counter-clockwise."""
+    return inverse_cs(xf, yf, math.cos(psi), math.sin(psi), p, q, beta)
+
+
+@inline
+def inverse_cs(xf, yf, c, s, p, q, beta):  # pragma: no cover - compiled
+    """:func:`inverse` with psiF given as (cos, sin) (the planner knows them without trig)."""
     _, _, _, _, m, sa, ca, sba, cba = _local(p, q, beta)
     y_1 = m / 3.0  # 2/3 hF: R1 ahead of the centroid
     lx1, ly1 = -p * sa, y_1 - p * ca
     lx2, ly2 = q * sba, y_1 - q * cba
-    c, s = math.cos(psi), math.sin(psi)  # clockwise rotation by psiF
+    # clockwise rotation by psiF
     return (xf + y_1 * s, yf + y_1 * c, xf + lx1 * c + ly1 * s, yf - lx1 * s + ly1 * c,
             xf + lx2 * c + ly2 * s, yf - lx2 * s + ly2 * c)
 

@@ -25,6 +25,7 @@ KERNEL_SOURCES = (
     _ROOT / "_kernels.py",
     _ROOT / "_geometry_kernel.py",
     _ROOT / "_planning_kernel.py",
+    _ROOT / "_rng_kernel.py",
     _ROOT / "_step_kernel.py",
     _ROOT / "geometry.py",  # MIN_DISTANCE, MIN_SIN_BETA
     _ROOT / "planning.py",  # MIN_PATH_SPEED

@@ -80,12 +80,13 @@ def _substeps(X, Y, P, U, W, CS, SN, UR, WR, C, A, n, h, substeps, L0, L1, L2, L
 
 
 @jit
-def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim):  # pragma: no cover
+def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):  # pragma: no cover
     """Advance ``state`` (5, M) in place by dt with ``substeps`` RK4 steps (ZOH input).
 
     M = N formations x 3 robots, flattened; v_ref, ref_max, delta: (M, 2); coef: (M, 6);
     a: (M,); lim: (4,) [u_max, w_max, du_max, dw_max]. The heading's (cos, sin) is computed
-    once per step and carried through the stages and substeps by exact rotations.
+    once per step and carried through the stages and substeps by exact rotations; its final
+    value goes to ``trig`` (2, M) (the env step's measurement reuses it).
     """
     m_total = state.shape[1]
     # limits as scalars: loads from an array inside the loop are repeated (aliasing), ~2.5x
@@ -126,5 +127,6 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim):  # pr
             m = start + k
             state[0, m], state[1, m] = X[k], Y[k]
             state[2, m] = wrap(P[k])
+            trig[0, m], trig[1, m] = CS[k], SN[k]
             state[3, m], state[4, m] = U[k], W[k]
 

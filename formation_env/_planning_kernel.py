@@ -43,14 +43,18 @@ def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - 
 def path_pose(offset, velocity, amp, freq, phase, n, t, q, qdot):  # pragma: no cover
     """P_Fd = [xFd, yFd, psiFd] into q[0:3] and its rate into qdot[0:3]; psiFd =
     atan2(x', y') (= pi/2 - atan2(y', x'), wrapped), psiFd_dot = -(x' y'' - y' x'') /
-    |c'|^2. Returns False (and a zero heading rate) where |c'| < MIN_PATH_SPEED."""
+    |c'|^2. Returns (ok, cos psiFd, sin psiFd) = (|c'| >= MIN_PATH_SPEED, y' / |c'|,
+    x' / |c'|) (where not ok: the heading rate is 0 and (cos, sin) = (1, 0))."""
     px, py, vx, vy, ax, ay = path_point(offset, velocity, amp, freq, phase, n, t)
     speed2 = vx * vx + vy * vy
     q[0], q[1], q[2] = px, py, wrap(math.atan2(vx, vy))
     qdot[0], qdot[1] = vx, vy
-    ok = speed2 >= MIN_PATH_SPEED * MIN_PATH_SPEED
-    qdot[2] = (vy * ax - vx * ay) / speed2 if ok else 0.0
-    return ok
+    if speed2 < MIN_PATH_SPEED * MIN_PATH_SPEED:
+        qdot[2] = 0.0
+        return False, 1.0, 0.0
+    qdot[2] = (vy * ax - vx * ay) / speed2
+    speed = math.sqrt(speed2)
+    return True, vy / speed, vx / speed
 
 
 @inline
@@ -90,7 +94,7 @@ def pose_batch(offset, velocity, amp, freq, phase, t, q, qdot):  # pragma: no co
     """Returns the first formation whose path speed vanishes at its t, or -1."""
     bad = -1
     for n in range(t.shape[0]):
-        if not path_pose(offset, velocity, amp, freq, phase, n, t[n], q[n], qdot[n]) and bad < 0:
+        if not path_pose(offset, velocity, amp, freq, phase, n, t[n], q[n], qdot[n])[0] and bad < 0:
             bad = n
     return bad
 

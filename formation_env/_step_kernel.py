@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from baselines._kernels import compensate, control_law, differentiate, formation_error, robot_velocities
-from formation_env._geometry_kernel import degenerate, forward, inverse, norm2, wrap
+from formation_env._geometry_kernel import degenerate, forward, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
 from formation_env._kernels import rk4_inplace
 from formation_env._planning_kernel import path_pose, shape_point
@@ -47,7 +47,7 @@ def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
 
 
 @jit
-def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, a, limits, noise,
+def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, coef, a, limits, noise,
              plan, ctrl, comp, buf, obs, reward, flags, stats):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations.
 
@@ -58,6 +58,8 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
         cfg: (CFG_SIZE,) configuration, see the layout constants.
         state, steps, ref_max, delta, coef, a, limits: the simulator's arrays (5, N, 3),
             (N,) int64 steps since reset, (N, 3, 2), (N, 3, 2), (N, 3, 6), (N, 3), (4,).
+        trig: (2, N, 3) scratch: cos, sin of the headings from the integrator (saves three
+            sincos per formation when the heading is measured without noise).
         noise: (N, 3, 5) measurement noise [x, y, psi, u, w] of this step (zeros: none).
         plan: (offset, velocity, amplitude, frequency, phase, times, shapes, transition).
         ctrl: (kappa (6,), saturation (6,), v_d_dot clip (2,), prev v_d (N, 3, 2)).
@@ -97,7 +99,8 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
                     prev_a[n, i, j] = u
         m = n_form * 3
         rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2),
-                    delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits)
+                    delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits,
+                    trig.reshape(2, m))
     code = OK
     x = np.empty(6)
     cpsi = np.empty(3)
@@ -124,14 +127,18 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
             vel[n, i, 0] = state[3, n, i] + noise[n, i, 3]
             vel[n, i, 1] = state[4, n, i] + noise[n, i, 4]
             x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
-            cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
+            if stepping and finite and noise[n, i, 2] == 0.0:
+                cpsi[i], spsi[i] = trig[0, n, i], trig[1, n, i]
+            else:
+                cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
         r6 = forward(x[0], x[1], x[2], x[3], x[4], x[5])
         for j in range(6):
             q[n, j] = r6[j]
         degen = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
         # planning layer at t = steps Ts (never drifts)
         t = steps[n] * dt
-        if not path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n]):
+        ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
+        if not ok:
             code = PATH_STOPPED
         shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
         formation_error(q_des[n], q[n], q_err[n])
@@ -145,9 +152,9 @@ def env_step(stepping, active, action, cfg, state, steps, ref_max, delta, coef, 
             if layer == RESIDUAL:
                 compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], dt, gains, v_base[n])
         # observation (layout: the PettingZoo env's docstring)
-        xd = inverse(q_des[n, 0], q_des[n, 1], q_des[n, 2], q_des[n, 3], q_des[n, 4], q_des[n, 5])
+        xd = inverse_cs(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 3], q_des[n, 4], q_des[n, 5])
         # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
-        c_path, s_path = math.sin(q_des[n, 2]), math.cos(q_des[n, 2])
+        c_path, s_path = s_des, c_des
         for i in range(3):
             for j in range(6):
                 _put(obs, n, i, j, q_err[n, j] * cfg[INV_ERR_SCALE + j], clip)

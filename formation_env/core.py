@@ -143,6 +143,7 @@ class FormationCore:
         # running episode indexes: sum Ts ||e|| (P_F, S_F), sum t Ts ||e||, sum Ts ||e||^2, effort
         self._stats = np.zeros((n, 7))
         self._no_noise = np.zeros((n, 3, 5))
+        self._trig = np.zeros((2, n, 3))  # cos, sin of the headings (the kernel's scratch)
         self._everyone = np.ones(n, dtype=bool)
         self._cfg = self._kernel_config()
         if self._controller is not None:
@@ -292,7 +293,8 @@ class FormationCore:
 
         sim = self.sim
         noise = sim.measurement_noise(ahead)
-        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._ep.step, sim._ref_max,
+        code = k.env_step(stepping, active, action, self._cfg, sim._state, self._trig, sim._ep.step,
+                          sim._ref_max,
                           sim._ep.delta, sim._coef, sim._a, sim._limits,
                           self._no_noise if noise is None else noise, self._plans.arrays,
                           self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
@@ -331,12 +333,13 @@ class FormationCore:
             s["v_ref_base"] = v_base
         return s
 
-    def episode_metrics(self) -> dict[str, np.ndarray]:
-        """Running indexes (N,) of the current episodes: IAE/ITAE of P_F and S_F (Table I's,
-        sum Ts ||e|| and sum t Ts ||e||), RMSE_P/RMSE_S = sqrt(mean ||e||^2) and effort =
-        sum Ts mean_i ||v_ref_i||^2 [(m/s)^2 s + (rad/s)^2 s]."""
-        duration = np.maximum(self.sim.t, self.dt)
-        st = self._stats
+    def episode_metrics(self, indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Running indexes of the current episodes, (N,) or (len(indices),): IAE/ITAE of P_F
+        and S_F (Table I's, sum Ts ||e|| and sum t Ts ||e||), RMSE_P/RMSE_S = sqrt(mean
+        ||e||^2) and effort = sum Ts mean_i ||v_ref_i||^2 [(m/s)^2 s + (rad/s)^2 s]."""
+        sel = slice(None) if indices is None else np.asarray(indices)
+        st = self._stats[sel]  # a copy for an index array, a view for all
+        duration = np.maximum(self.sim._ep.step[sel] * self.dt, self.dt)
         return {"IAE_P": st[:, 0].copy(), "IAE_S": st[:, 1].copy(),
                 "ITAE_P": st[:, 2].copy(), "ITAE_S": st[:, 3].copy(),
                 "RMSE_P": np.sqrt(st[:, 4] / duration), "RMSE_S": np.sqrt(st[:, 5] / duration),

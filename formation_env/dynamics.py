@@ -65,4 +65,4 @@ def rk4_step(
         raise ValueError("state must be a C-contiguous float64 array (it is updated in place)")
     m = state.shape[1] * state.shape[2]  # the kernel sees the robots as one flat axis (views)
     rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2), delta.reshape(m, 2),
-                coef.reshape(m, 6), a.reshape(m), float(dt), int(substeps), limits)
+                coef.reshape(m, 6), a.reshape(m), float(dt), int(substeps), limits, np.empty((2, m)))

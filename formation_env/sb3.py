@@ -78,19 +78,15 @@ class FormationVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{}] * self.num_envs
         if done.any():
             idx = np.flatnonzero(done)
-            metrics = core.episode_metrics()
-            for k in idx:
-                ep = {name: float(v[k]) for name, v in metrics.items()}
+            final = obs[idx].copy()  # one copy; each slot gets a view of its row
+            metrics = {name: v.tolist() for name, v in core.episode_metrics(idx).items()}
+            limit = (trunc[idx] & ~term[idx]).tolist()
+            for j, k in enumerate(idx.tolist()):
+                ep = {name: v[j] for name, v in metrics.items()}
                 for i in range(3):
-                    infos[3 * k + i] = {
-                        "terminal_observation": obs[k, i].copy(),
-                        "TimeLimit.truncated": bool(trunc[k] and not term[k]),
-                        "episode_metrics": ep,
-                    }
-            core.restart(indices=idx)
-            for k in idx:
-                for i in range(3):
-                    self.reset_infos[3 * k + i] = {}
+                    infos[3 * k + i] = {"terminal_observation": final[j, i],
+                                        "TimeLimit.truncated": limit[j], "episode_metrics": ep}
+            core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
         self._obs = obs.reshape(self.num_envs, -1).copy()
         return self._obs, rewards, dones, infos
 
