@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from formation_env._geometry_kernel import inverse_jacobian_apply, wrap
+from formation_env._geometry_kernel import inverse_jacobian_apply_cs, wrap
 from formation_env._jit import inline, jit
 
 # compensator kinds (baselines.compensation.COMPENSATORS, in that order)
@@ -42,11 +42,12 @@ def control_law(q, q_des, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover
 
 
 @inline
-def robot_velocities(q, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - compiled
+def robot_velocities(q, q_trig, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - compiled
     """x_dot = J^-1(q) q_dot_ref, then eq. 2 per robot i: u_d = cos psi x' + sin psi y',
-    w_d = (-sin psi x' + cos psi y') / a_i, into v_d (3, 2); cpsi, spsi (3,): cos and sin of
-    the robots' headings."""
-    xd = inverse_jacobian_apply(q, q_dot_ref)
+    w_d = (-sin psi x' + cos psi y') / a_i, into v_d (3, 2); q_trig: cos, sin of betaF and
+    of psiF; cpsi, spsi (3,): cos and sin of the robots' headings."""
+    cb, sb, c, s = q_trig
+    xd = inverse_jacobian_apply_cs(q, q_dot_ref, cb, sb, c, s)
     for i in range(3):
         c, s = cpsi[i], spsi[i]
         v_d[i, 0] = c * xd[2 * i] + s * xd[2 * i + 1]
@@ -57,9 +58,10 @@ def robot_velocities(q, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no cover - co
 def differentiate(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
     """Backward difference (v_d - prev) / dt clipped to +-clip, 0 where prev is NaN (first
     step after a reset); then prev = v_d. All (3, 2)."""
+    rate_dt = 1.0 / dt
     for i in range(3):
         for j in range(2):
-            r = (v_d[i, j] - prev[i, j]) / dt
+            r = (v_d[i, j] - prev[i, j]) * rate_dt
             rate[i, j] = 0.0 if math.isnan(r) else min(max(r, -clip[j]), clip[j])
             prev[i, j] = v_d[i, j]
 
@@ -93,7 +95,11 @@ def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  
     theta^ (3, 6) ("fixed"), or eq. 9 then the normalised, projected update of eq. 10
     ("adaptive", see AdaptiveCompensation; the command uses the estimates before the
     update). adapt = [gamma (6), leak = gamma Gamma (6)]; bounds (2, 3, 6): the projection
-    box (floors included). G's zeros are skipped, not multiplied."""
+    box (floors included). G's zeros are skipped, not multiplied, and the divisions of the
+    update are reciprocals taken once (they were half the layer's cost)."""
+    # the implicit leakage factors 1 / (1 + Ts gamma Gamma)
+    decay = (1.0 / (1.0 + dt * adapt[6]), 1.0 / (1.0 + dt * adapt[7]), 1.0 / (1.0 + dt * adapt[8]),
+             1.0 / (1.0 + dt * adapt[9]), 1.0 / (1.0 + dt * adapt[10]), 1.0 / (1.0 + dt * adapt[11]))
     for i in range(3):
         if kind == NONE:
             v_ref[i, 0], v_ref[i, 1] = v_d[i, 0], v_d[i, 1]
@@ -111,8 +117,9 @@ def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  
         norm = 1.0
         for j in range(6):
             norm += dt * adapt[j] * col2[j]
+        step = dt / norm
         for j in range(6):
-            t = (th[j] + dt * adapt[j] * grad[j] / norm) / (1.0 + dt * adapt[6 + j])
+            t = (th[j] + step * adapt[j] * grad[j]) * decay[j]
             th[j] = min(max(t, bounds[0, i, j]), bounds[1, i, j])
 
 
@@ -132,7 +139,8 @@ def control_batch(q, q_des, q_des_dot, kappa, sat, out):  # pragma: no cover - c
 @jit
 def velocities_batch(q, q_dot_ref, psi, a, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
-        robot_velocities(q[n], q_dot_ref[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
+        trig = math.cos(q[n, 5]), math.sin(q[n, 5]), math.cos(q[n, 2]), math.sin(q[n, 2])
+        robot_velocities(q[n], trig, q_dot_ref[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
 
 
 @jit

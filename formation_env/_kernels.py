@@ -18,6 +18,7 @@ from formation_env._jit import inline, jit
 BLOCK = 64
 #: Below this |angle| [rad] the Taylor series in :func:`_rotate` is exact to < 1e-16.
 TAYLOR_MAX_ANGLE = 0.1
+_R6, _R12, _R20, _R30, _R42, _R56 = 1 / 6, 1 / 12, 1 / 20, 1 / 30, 1 / 42, 1 / 56
 
 
 @inline
@@ -44,8 +45,10 @@ def _rotate(cs, sn, d, exact):  # pragma: no cover - compiled
         sd, cd = math.sin(d), math.cos(d)
     else:
         d2 = d * d
-        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
-        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+        # multiplications by the reciprocals: a division costs ~10x a multiply, and these
+        # were 24 of them per robot and substep (the integrator's largest cost)
+        sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20 * (1.0 - d2 * _R42)))
+        cd = 1.0 - d2 * 0.5 * (1.0 - d2 * _R12 * (1.0 - d2 * _R30 * (1.0 - d2 * _R56)))
     return cs * cd - sn * sd, sn * cd + cs * sd
 
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from baselines._kernels import compensate, control_law, differentiate, formation_error, robot_velocities
-from formation_env._geometry_kernel import degenerate, forward, inverse_cs, norm2, wrap
+from formation_env._geometry_kernel import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
 from formation_env._kernels import rk4_inplace
 from formation_env._planning_kernel import path_pose, shape_point
@@ -112,10 +112,11 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         elif not active[n]:
             continue
         # a non-finite state (an unstable loop without limits) is zeroed: the episode ends
-        finite = True
+        total = 0.0  # inf or NaN anywhere makes the sum non-finite
         for c in range(5):
             for i in range(3):
-                finite = finite and math.isfinite(state[c, n, i])
+                total += state[c, n, i]
+        finite = math.isfinite(total)
         if not finite:
             state[:, n, :] = 0.0
         # measurement
@@ -131,9 +132,8 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
                 cpsi[i], spsi[i] = trig[0, n, i], trig[1, n, i]
             else:
                 cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
-        r6 = forward(x[0], x[1], x[2], x[3], x[4], x[5])
-        for j in range(6):
-            q[n, j] = r6[j]
+        r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])
+        q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5] = r[:6]
         degen = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
         # planning layer at t = steps Ts (never drifts)
         t = steps[n] * dt
@@ -144,7 +144,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         formation_error(q_des[n], q[n], q_err[n])
         if layer != VELOCITY:  # control layer, conversion, compensation (the baseline's)
             control_law(q[n], q_des[n], q_des_dot[n], kappa, sat, q_dot_ref)
-            robot_velocities(q[n], q_dot_ref, cpsi, spsi, a[n], v_d[n])
+            robot_velocities(q[n], r[6:], q_dot_ref, cpsi, spsi, a[n], v_d[n])
             differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
             for i in range(3):
                 for j in range(2):
