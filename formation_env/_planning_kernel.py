@@ -52,9 +52,9 @@ def path_pose(offset, velocity, amp, freq, phase, n, t, q, qdot):  # pragma: no 
     if speed2 < MIN_PATH_SPEED * MIN_PATH_SPEED:
         qdot[2] = 0.0
         return False, 1.0, 0.0
-    qdot[2] = (vy * ax - vx * ay) / speed2
-    speed = math.sqrt(speed2)
-    return True, vy / speed, vx / speed
+    inv_speed = 1.0 / math.sqrt(speed2)
+    qdot[2] = (vy * ax - vx * ay) * (inv_speed * inv_speed)
+    return True, vy * inv_speed, vx * inv_speed
 
 
 @inline
@@ -63,16 +63,17 @@ def shape_point(times, shapes, transition, n, t, q, qdot):  # pragma: no cover -
     switch times (right-continuous, rate 0) or, with transition T > 0, quintic smoothsteps
     s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = (t - t_j) / T + 1/2 clipped to [0, 1]."""
     width = transition[n]
+    inv_width = 1.0 / width if width > 0.0 else 0.0
     for j in range(3):
         q[3 + j] = shapes[n, 0, j]
         qdot[3 + j] = 0.0
     for m in range(times.shape[1]):
         since = t - times[n, m]  # -inf for padding (+inf switch times)
         if width > 0.0:
-            tau = min(max(since / width + 0.5, 0.0), 1.0)
+            tau = min(max(since * inv_width + 0.5, 0.0), 1.0)
             tau2 = tau * tau
             weight = tau2 * tau * (10.0 - 15.0 * tau + 6.0 * tau2)
-            rate = 30.0 * tau2 * (1.0 - tau) ** 2 / width
+            rate = 30.0 * tau2 * (1.0 - tau) ** 2 * inv_width
         else:
             weight, rate = (1.0 if since >= 0.0 else 0.0), 0.0
         for j in range(3):
