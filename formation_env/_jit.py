@@ -29,6 +29,7 @@ KERNEL_SOURCES = (
     _ROOT / "_step_kernel.py",
     _ROOT / "geometry.py",  # MIN_DISTANCE, MIN_SIN_BETA
     _ROOT / "planning.py",  # MIN_PATH_SPEED
+    _ROOT / "rng.py",  # the stream numbers
     _ROOT.parent / "baselines" / "_kernels.py",
 )
 

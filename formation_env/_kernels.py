@@ -9,6 +9,12 @@ import numpy as np
 
 from formation_env._geometry_kernel import wrap
 from formation_env._jit import inline, jit
+from formation_env._rng_kernel import box_muller_row, uniform_row
+from formation_env.rng import STREAM_OFFSET, STREAM_RESET
+
+# lanes of the reset draw (BatchSimulator.reset)
+_LANES_UNIFORM = 21  # 18 theta factors, payload happens, time, factor
+_LANES_OFFSET = 9  # x, y, psi offsets of the three robots
 
 #: Robots integrated side by side. RK4's four stages are a chain of dependent operations;
 #: integrating one robot at a time leaves the CPU waiting on that chain (~70 ns per robot
@@ -133,3 +139,52 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):
             trig[0, m], trig[1, m] = CS[k], SN[k]
             state[3, m], state[4, m] = U[k], W[k]
 
+
+
+@inline
+def coefficients_row(th, out):  # pragma: no cover - compiled
+    """Eq. 8 rearranged, one robot: out = [1/th1, th3/th1, th4/th1, 1/th2, th5/th2, th6/th2]."""
+    out[0], out[1], out[2] = 1.0 / th[0], th[2] / th[0], th[3] / th[0]
+    out[3], out[4], out[5] = 1.0 / th[1], th[4] / th[1], th[5] / th[1]
+
+
+@jit
+def coefficients_batch(theta, out):  # pragma: no cover - compiled
+    """theta, out: (M, 6)."""
+    for m in range(theta.shape[0]):
+        coefficients_row(theta[m], out[m])
+
+
+@jit
+def start_episodes(idx, seeds, episodes, pose, vel, nominal, rand, state, theta, payload_at,
+                   payload_factor, coef, steps):  # pragma: no cover - compiled
+    """The randomised start of the episodes of formations ``idx`` (see BatchSimulator.reset).
+
+    pose (m, 3, 3), vel (m, 3, 2), nominal (m, 3, 6): per reset formation. rand = [theta
+    scale, payload probability, payload time lo, hi [s], payload factor lo, hi, initial
+    offset std x, y [m], psi [rad], dt [s]]. Draws: 21 uniforms of (seed, episode, step 0,
+    STREAM_RESET) (18 theta factors, payload happens / time / factor) and 9 normals of
+    STREAM_OFFSET (offsets). Writes state (5, N, 3), theta, coef (N, 3, 6), payload_at,
+    payload_factor, steps (N,).
+    """
+    uni = np.empty(_LANES_UNIFORM)
+    u_off = np.empty(2 * _LANES_OFFSET)
+    off = np.empty(_LANES_OFFSET)
+    zero = np.uint64(0)
+    for j in range(idx.shape[0]):
+        n = idx[j]
+        uniform_row(seeds[n], episodes[n], zero, np.uint64(STREAM_RESET), uni)
+        uniform_row(seeds[n], episodes[n], zero, np.uint64(STREAM_OFFSET), u_off)
+        box_muller_row(u_off, off)
+        for i in range(3):
+            for k in range(6):
+                theta[n, i, k] = nominal[j, i, k] * (1.0 + rand[0] * (2.0 * uni[6 * i + k] - 1.0))
+            coefficients_row(theta[n, i], coef[n, i])
+            for c in range(3):
+                state[c, n, i] = pose[j, i, c] + off[3 * i + c] * rand[6 + c]
+            state[2, n, i] = wrap(state[2, n, i])
+            state[3, n, i], state[4, n, i] = vel[j, i, 0], vel[j, i, 1]
+        t_event = rand[2] + (rand[3] - rand[2]) * uni[19]
+        payload_at[n] = int(math.ceil(t_event / rand[9] - 1e-9)) if uni[18] < rand[1] else -1
+        payload_factor[n] = rand[4] + (rand[5] - rand[4]) * uni[20]
+        steps[n] = 0

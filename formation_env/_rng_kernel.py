@@ -27,25 +27,36 @@ def _mix(z):  # pragma: no cover - compiled
     return z ^ (z >> _S31)
 
 
+@inline
+def uniform_row(seed, episode, step, stream, out):  # pragma: no cover - compiled
+    """out (lanes,) uniforms in [0, 1) of (seed, episode, step, stream, lane), from the top
+    53 bits of the hash; all counters uint64."""
+    base = _mix(seed * _GOLDEN + _GOLDEN)
+    base = _mix(base ^ (episode * _K_EP))
+    base = _mix(base ^ (step * _K_STEP) ^ (stream * _K_STREAM))
+    for j in range(out.shape[0]):
+        bits = _mix(base ^ (np.uint64(j + 1) * _GOLDEN))
+        out[j] = (bits >> _S11) * (1.0 / 2.0**53)
+
+
+@inline
+def box_muller_row(u, out):  # pragma: no cover - compiled
+    """out (L,) standard normals from u (2 L,) uniforms: sqrt(-2 log(1 - u1)) cos(2 pi u2)
+    (1 - u is in (0, 1]: the log is finite)."""
+    lanes = out.shape[0]
+    for j in range(lanes):
+        out[j] = math.sqrt(-2.0 * math.log1p(-u[j])) * math.cos(2.0 * math.pi * u[lanes + j])
+
+
 @jit
 def uniform_batch(seeds, episode, step, stream, out):  # pragma: no cover - compiled
-    """out (N, lanes) uniforms in [0, 1) of (seed, episode, step, stream, lane), from the
-    top 53 bits of the hash; seeds, episode, step: (N,) uint64; stream: uint64."""
+    """out (N, lanes); seeds, episode, step: (N,) uint64; stream: uint64."""
     for n in range(out.shape[0]):
-        base = _mix(seeds[n] * _GOLDEN + _GOLDEN)
-        base = _mix(base ^ (episode[n] * _K_EP))
-        base = _mix(base ^ (step[n] * _K_STEP) ^ (stream * _K_STREAM))
-        for j in range(out.shape[1]):
-            bits = _mix(base ^ (np.uint64(j + 1) * _GOLDEN))
-            out[n, j] = (bits >> _S11) * (1.0 / 2.0**53)
+        uniform_row(seeds[n], episode[n], step[n], stream, out[n])
 
 
 @jit
 def box_muller(u, out):  # pragma: no cover - compiled
-    """out (N, L) standard normals from u (N, 2 L) uniforms: sqrt(-2 log(1 - u1)) cos(2 pi u2)
-    (1 - u is in (0, 1]: the log is finite)."""
-    lanes = out.shape[1]
+    """out (N, L) standard normals from u (N, 2 L) uniforms."""
     for n in range(out.shape[0]):
-        for j in range(lanes):
-            radius = math.sqrt(-2.0 * math.log1p(-u[n, j]))
-            out[n, j] = radius * math.cos(2.0 * math.pi * u[n, lanes + j])
+        box_muller_row(u[n], out[n])

@@ -30,10 +30,12 @@ __all__ = ["coefficients", "rk4_step"]
 def coefficients(theta: np.ndarray) -> np.ndarray:
     """Eq. 8 rearranged: (..., 6) theta to (..., 6) coefficients
     [1/th1, th3/th1, th4/th1, 1/th2, th5/th2, th6/th2] (units 1/s, m/rad^2, 1/s, 1/s, 1/m, 1/s)."""
-    theta = np.asarray(theta, dtype=np.float64)
-    th1, th2 = theta[..., 0], theta[..., 1]
-    return np.stack([1 / th1, theta[..., 2] / th1, theta[..., 3] / th1,
-                     1 / th2, theta[..., 4] / th2, theta[..., 5] / th2], axis=-1)
+    from formation_env._kernels import coefficients_batch
+
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    out = np.empty(theta.shape)
+    coefficients_batch(theta.reshape(-1, 6), out.reshape(-1, 6))
+    return out
 
 
 def rk4_step(

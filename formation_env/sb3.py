@@ -78,14 +78,20 @@ class FormationVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{}] * self.num_envs
         if done.any():
             idx = np.flatnonzero(done)
-            final = obs[idx].copy()  # one copy; each slot gets a view of its row
-            metrics = {name: v.tolist() for name, v in core.episode_metrics(idx).items()}
+            final = list(obs[idx].reshape(3 * idx.size, -1))  # one copy, a row view per slot
+            metrics = core.episode_metrics(idx)
+            names = list(metrics)
+            columns = [v.tolist() for v in metrics.values()]
+            episodes = [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
             limit = (trunc[idx] & ~term[idx]).tolist()
             for j, k in enumerate(idx.tolist()):
-                ep = {name: v[j] for name, v in metrics.items()}
-                for i in range(3):
-                    infos[3 * k + i] = {"terminal_observation": final[j, i],
-                                        "TimeLimit.truncated": limit[j], "episode_metrics": ep}
+                ep, lim = episodes[j], limit[j]
+                infos[3 * k] = {"terminal_observation": final[3 * j], "TimeLimit.truncated": lim,
+                                "episode_metrics": ep}
+                infos[3 * k + 1] = {"terminal_observation": final[3 * j + 1], "TimeLimit.truncated": lim,
+                                    "episode_metrics": ep}
+                infos[3 * k + 2] = {"terminal_observation": final[3 * j + 2], "TimeLimit.truncated": lim,
+                                    "episode_metrics": ep}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
         self._obs = obs.reshape(self.num_envs, -1).copy()
         return self._obs, rewards, dones, infos

@@ -18,7 +18,7 @@ import numpy as np
 from formation_env.dynamics import coefficients, rk4_step
 from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import wrap_angle
-from formation_env.rng import STREAM_NOISE, STREAM_OFFSET, STREAM_RESET, entropy_seed, normal, uniform
+from formation_env.rng import STREAM_NOISE, entropy_seed, normal
 from formation_env.robots import RobotParams, validate_theta
 from formation_env.validation import as_finite_array
 
@@ -28,11 +28,6 @@ __all__ = ["PAYLOAD_THETA_INDICES", "BatchSimulator", "Randomization"]
 #: the mass in Martins' derivation of eq. 8); th4, th6 are motor terms and stay put.
 PAYLOAD_THETA_INDICES = (0, 1, 2, 4)
 
-# Layout of the reset draw: 18 theta factors, payload (happens, time, scale), 9 offsets.
-_LANES_THETA = slice(0, 18)
-_LANE_PAYLOAD = 18
-_LANES_UNIFORM = 21
-_LANES_OFFSET = 9
 
 
 def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
@@ -84,6 +79,12 @@ class Randomization:
     @property
     def has_noise(self) -> bool:
         return self._has_noise
+
+    def as_array(self, dt: float) -> np.ndarray:
+        """[theta_scale, payload_prob, payload_time (2), payload_scale (2), init_offset (3),
+        dt]: the reset kernel's input (formation_env._kernels.start_episodes)."""
+        return np.array([self.theta_scale, self.payload_prob, *self.payload_time, *self.payload_scale,
+                         *self.init_offset, dt])
 
 
 @dataclass
@@ -252,29 +253,18 @@ class BatchSimulator:
         pose = self._per_formation(initial_pose, (3, 3), m, "initial_pose")
         vel = (np.zeros((m, 3, 2)) if initial_velocity is None
                else self._per_formation(initial_velocity, (3, 2), m, "initial_velocity"))
-        nominal = (np.broadcast_to(self.robot.theta, (m, 3, 6)) if theta is None
-                   else self._per_formation(theta, (3, 6), m, "theta"))
-        validate_theta(nominal)
+        if theta is None:  # the robot's theta, validated when it was made
+            nominal = np.broadcast_to(self.robot.theta, (m, 3, 6))
+        else:
+            nominal = self._per_formation(theta, (3, 6), m, "theta")
+            validate_theta(nominal)
         ep.delta[idx] = 0.0 if delta is None else self._per_formation(delta, (3, 2), m, "delta")
-
         r = self.randomization
-        uni = uniform(ep.seed[idx], ep.episode[idx], 0, STREAM_RESET, _LANES_UNIFORM)
-        factors = 1.0 + r.theta_scale * (2.0 * uni[:, _LANES_THETA] - 1.0)
-        ep.theta[idx] = nominal * factors.reshape(m, 3, 6)
-        happens = uni[:, _LANE_PAYLOAD] < r.payload_prob
-        t_event = r.payload_time[0] + (r.payload_time[1] - r.payload_time[0]) * uni[:, 19]
-        ep.payload_at[idx] = np.where(happens, np.ceil(t_event / self.dt - 1e-9), -1).astype(np.int64)
-        ep.payload_factor[idx] = r.payload_scale[0] + (r.payload_scale[1] - r.payload_scale[0]) * uni[:, 20]
-        offsets = normal(ep.seed[idx], ep.episode[idx], 0, STREAM_OFFSET, _LANES_OFFSET)
-        pose = pose + offsets.reshape(m, 3, 3) * np.asarray(r.init_offset)
+        from formation_env._kernels import start_episodes
 
-        ep.step[idx] = 0
-        self._coef[idx] = coefficients(ep.theta[idx])
+        start_episodes(idx, ep.seed, ep.episode, pose, vel, nominal, r.as_array(self.dt), self._state,
+                       ep.theta, ep.payload_at, ep.payload_factor, self._coef, ep.step)
         self._events_pending = bool(np.any(ep.payload_at >= 0))
-        s = self._state
-        s[0][idx], s[1][idx] = pose[..., 0], pose[..., 1]
-        s[2][idx] = wrap_angle(pose[..., 2])
-        s[3][idx], s[4][idx] = vel[..., 0], vel[..., 1]
 
     @staticmethod
     def _per_formation(value: np.ndarray, shape: tuple[int, ...], m: int, name: str) -> np.ndarray:
