@@ -28,7 +28,6 @@ from sim_throughput import _median_rate  # noqa: E402
 import formation_env  # noqa: E402
 from formation_env.sb3 import make_vec_env  # noqa: E402
 
-
 _POOL = 64  # random action sets sampled up front and cycled through, as for the peers
 
 

@@ -124,6 +124,29 @@ def test_adaptive_estimates_stay_bounded_and_beat_fixed_wrong_estimates():
     assert np.all(th[..., [0, 1, 3, 5]] > 0) and np.abs(th).max() < 5 * np.abs(THETA).max()
 
 
+def test_adaptive_step_is_the_documented_discretisation_of_eq10():
+    """One call against the module docstring's formulas written out in numpy: v_ref = G th,
+    th+ = clip((th + Ts gamma G^T e / n) / (1 + Ts gamma Gamma)), n = 1 + Ts sum gamma ||G_j||^2."""
+    rng = np.random.default_rng(4)
+    theta0 = THETA * rng.uniform(0.5, 1.5, (2, 3, 6))
+    comp = AdaptiveCompensation(theta0)
+    comp.reset(2)
+    v_d, v_d_dot, v = rng.normal(0, 0.5, (3, 2, 3, 2))
+    dt = 0.1
+    G = regressor(v_d, v_d_dot, v, comp.gains)
+    want_ref = np.einsum("nrij,nrj->nri", G, theta0)
+    grad = np.einsum("nrij,nri->nrj", G, v_d - v)
+    norm = 1.0 + dt * np.einsum("j,nrij->nr", comp.gamma, G * G)[..., None]
+    th = (theta0 + dt * comp.gamma * grad / norm) / (1.0 + dt * comp.gamma * comp.Gamma)
+    mag = np.abs(theta0)
+    signed = np.isin(np.arange(6), [2, 4])
+    lo = np.where(signed, -4 * np.maximum(mag, 0.05), np.maximum(mag / 4, comp.floor))
+    hi = np.where(signed, 4 * np.maximum(mag, 0.05), 4 * mag)
+    got_ref = comp(v_d, v_d_dot, v, dt)
+    np.testing.assert_allclose(got_ref, want_ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(comp.theta_hat, np.clip(th, lo, hi), rtol=1e-13, atol=1e-15)
+
+
 def test_adaptation_survives_huge_regressors():
     """Shape steps make v_d_dot impulsive: a plain Euler step of eq. 10 diverges there."""
     comp = AdaptiveCompensation(THETA)

@@ -225,3 +225,57 @@ def test_reset_option_switches_scenario():
     env.reset(seed=0, options={"scenario": "test_payload"})
     assert env.core.scenario.name == "test_payload"
     assert env.core.sim._ep.payload_at[0] > 0
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_a_formation_does_not_notice_when_the_others_reset(layer):
+    """Partial resets touch only the reset formations: the differentiator and the adaptive
+    estimates of the others are not re-run (they once were, and v_d_dot became 0)."""
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-0.2, 0.2, (40, 9, 2)).astype(np.float32)
+    runs = []
+    for reset_at in (None, 7, 23):
+        venv = make_vec_env(3, scenario="train", action_layer=layer)
+        venv.seed(3)
+        venv.reset()
+        seen = []
+        for t, a in enumerate(actions):
+            if t == reset_at:
+                venv.core.restart(indices=np.array([0]))
+            seen.append(venv.step(a)[0][3:])  # formations 1 and 2
+        runs.append(np.stack(seen))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_array_equal(runs[0], runs[2])
+
+
+def test_a_rejected_action_changes_nothing():
+    env = formation_env.parallel_env(action_layer="residual")
+    obs, _ = env.reset(seed=2)
+    state = env.core.sim._state.copy()
+    bad = {a: np.array([0.1, np.inf], np.float32) for a in env.agents}
+    with pytest.raises(InputError, match="NaN or inf"):
+        env.step(bad)
+    np.testing.assert_array_equal(env.core.sim._state, state)
+    assert env.core.sim.step_count[0] == 0
+    good = {a: np.zeros(2, np.float32) for a in env.agents}
+    fresh = formation_env.parallel_env(action_layer="residual")
+    fresh.reset(seed=2)
+    np.testing.assert_array_equal(np.stack(list(env.step(good)[0].values())),
+                                  np.stack(list(fresh.step(good)[0].values())))
+
+
+def test_sb3_wrappers_read_the_vec_env_infos():
+    """Unfinished slots share one empty info dict per step (cheaper than 3 N fresh ones):
+    SB3's wrappers must still see episodes end, and never write into the shared dict."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    venv = VecNormalize(VecMonitor(make_vec_env(2, max_cycles=4)))
+    venv.seed(0)
+    venv.reset()
+    for _ in range(3):
+        _, _, done, infos = venv.step(np.zeros((6, 2), np.float32))
+        assert not done.any() and all(info == {} for info in infos)
+    _, _, done, infos = venv.step(np.zeros((6, 2), np.float32))
+    assert done.all()
+    assert all(info["episode"]["l"] == 4 for info in infos)
+    assert all(np.isfinite(info["terminal_observation"]).all() for info in infos)

@@ -271,6 +271,25 @@ def test_concatenate_select_replace_and_scalar_time():
     assert list(plan.select(np.array([2, 0])).family) == ["circle", "paper"]
 
 
+def test_plan_table_writes_rows_as_replace_would():
+    """The env's in-place re-planning against FormationPlan.replace (the immutable route),
+    including rows that need more path terms or switches than the table holds, and family
+    names longer than the ones already there."""
+    table = P.PlanTable(P.FormationPlan.concatenate([P.paper_plan(2), P.line_plan()]))
+    reference = table.plan
+    t = np.linspace(0.0, 60.0, 3)
+    for idx, new in ((np.array([1]), P.circle_plan()),
+                     (np.array([2, 0]), P.random_plan(7, n=2, num_switches=5)),
+                     (np.array([0]), P.lemniscate_plan())):
+        table.write(idx, new)
+        reference = reference.replace(idx, new)
+        for got, want in zip(table.plan(t), reference(t), strict=True):
+            np.testing.assert_array_equal(got, want)
+        assert list(table.plan.family) == list(reference.family)
+    with pytest.raises(ConfigError, match="one index per formation"):
+        table.write(np.array([0, 1]), P.circle_plan())
+
+
 def test_make_plan_dispatch():
     assert set(DETERMINISTIC) <= set(P.PLAN_NAMES) and "random" in P.PLAN_NAMES
     q = P.make_plan("circle", n=3, radius=5.0)(0.0)[0]
