@@ -255,6 +255,7 @@ class FormationCore:
         self._stats[idx] = 0.0
         if indices is None:
             active = self._everyone
+            self._obs = np.empty_like(self._obs)  # never write into an array handed out
         else:
             active = np.zeros(self.n, dtype=bool)
             active[idx] = True
@@ -275,10 +276,10 @@ class FormationCore:
         return self._obs.copy(), self._reward.copy(), f[:, 0].copy(), f[:, 1].copy(), info
 
     def advance(self, action: object) -> None:
-        """:meth:`step` without building its return values: the results stay in the buffers
-        ``_obs`` (N, 3, D), ``_reward`` (N, 3) and ``_flags`` (N, 5: terminated, truncated,
-        collision, diverged, degenerate) until the next step (the faces copy what they
-        hand out)."""
+        """:meth:`step` without building its return values: the results are in ``_obs``
+        (N, 3, D), a new array each step, and in the buffers ``_reward`` (N, 3) and
+        ``_flags`` (N, 5: terminated, truncated, collision, diverged, degenerate), valid
+        until the next step."""
         if self._plans is None:
             raise RuntimeError("call reset() before step()")
         arr = np.asarray(action, dtype=np.float64)
@@ -286,6 +287,9 @@ class FormationCore:
             raise InputError(f"action must have shape ({self.n}, 3, 2) (formations, robots, "
                              f"[u, w]), got {arr.shape}")
         self.sim.apply_events()
+        # a fresh observation array each step (cheaper than filling one buffer and copying
+        # it out); a partial reset afterwards writes its rows into this same array
+        self._obs = np.empty_like(self._obs)
         self._run_kernel(True, self._everyone, arr, ahead=1)
 
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray, ahead: int) -> None:

@@ -93,7 +93,7 @@ class FormationVecEnv(VecEnv):
                 infos[3 * k + 2] = {"terminal_observation": final[3 * j + 2], "TimeLimit.truncated": lim,
                                     "episode_metrics": ep}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
-        self._obs = obs.reshape(self.num_envs, -1).copy()
+        self._obs = obs.reshape(self.num_envs, -1)  # the core's fresh array of this step
         return self._obs, rewards, dones, infos
 
     def close(self) -> None:
