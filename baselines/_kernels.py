@@ -68,35 +68,45 @@ def differentiate(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
 
 @inline
 def _tanh(x):  # pragma: no cover - compiled
-    """tanh x as (e - 1) / (e + 1), e = exp(2x) (x capped at 20, where tanh is 1 in float64):
-    error < 3e-16, and 4x cheaper than math.tanh here (it was a tenth of the env step)."""
+    """tanh x as (e - 1) / (e + 1), e = exp(2x), x capped at 20 (tanh is 1 there in float64):
+    error < 3e-16, a little cheaper than math.tanh."""
     e = math.exp(2.0 * min(x, 20.0))
     return (e - 1.0) / (e + 1.0)
 
 
 @inline
-def regressor(v_d, v_d_dot, v, gains):  # pragma: no cover - compiled
+def saturation(v_d, v, gains, sat):  # pragma: no cover - compiled
+    """T(v_d - v) of eq. 9 for the three robots of a formation into sat (3, 2):
+    [l_u tanh(k_u / l_u u_err), l_w tanh(k_w / l_w w_err)], gains = [k_u, k_w, l_u, l_w].
+    A pass of its own: the tanh calls are the compensation layer's slowest part, and a
+    loop of nothing else keeps several in flight (the env step runs it over all formations
+    before compensating)."""
+    for i in range(3):
+        for j in range(2):
+            sat[i, j] = gains[2 + j] * _tanh(gains[j] / gains[2 + j] * (v_d[i, j] - v[i, j]))
+
+
+@inline
+def regressor(v_d, v_d_dot, v, sat):  # pragma: no cover - compiled
     """The nonzero entries of one robot's G (2, 6), eq. 9 = G theta^:
 
         G = [[s_u, 0,   -w_d w,        u_d, 0,     0  ],
              [0,   s_w, u_d w - u w_d, 0,   u w_d, w_d]],
 
-    s = v_d_dot + T(v_d - v), T(e) = l tanh(k / l e); gains = [k_u, k_w, l_u, l_w]; v_d,
-    v_d_dot, v: (2,). Returns (s_u, s_w, G02, G12, G03, G14, G15)."""
+    s = v_d_dot + T(v_d - v); v_d, v_d_dot, v, sat = T(v_d - v): (2,).
+    Returns (s_u, s_w, G02, G12, G03, G14, G15)."""
     u_d, w_d, u, w = v_d[0], v_d[1], v[0], v[1]
-    s_u = v_d_dot[0] + gains[2] * _tanh(gains[0] / gains[2] * (u_d - u))
-    s_w = v_d_dot[1] + gains[3] * _tanh(gains[1] / gains[3] * (w_d - w))
-    return s_u, s_w, -w_d * w, u_d * w - u * w_d, u_d, u * w_d, w_d
+    return (v_d_dot[0] + sat[0], v_d_dot[1] + sat[1], -w_d * w, u_d * w - u * w_d, u_d, u * w_d, w_d)
 
 
 @inline
-def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
+def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, sat, dt, v_ref):  # pragma: no cover
     """The compensation layer of one formation into v_ref (3, 2): v_d ("none"), eq. 9 with
     theta^ (3, 6) ("fixed"), or eq. 9 then the normalised, projected update of eq. 10
     ("adaptive", see AdaptiveCompensation; the command uses the estimates before the
     update). adapt = [gamma (6), leak = gamma Gamma (6)]; bounds (2, 3, 6): the projection
-    box (floors included). G's zeros are skipped, not multiplied, and the divisions of the
-    update are reciprocals taken once (they were half the layer's cost)."""
+    box (floors included); sat (3, 2): :func:`saturation` of this formation. G's zeros are
+    skipped, not multiplied; the update's divisions are reciprocals taken once."""
     # the implicit leakage factors 1 / (1 + Ts gamma Gamma)
     decay = (1.0 / (1.0 + dt * adapt[6]), 1.0 / (1.0 + dt * adapt[7]), 1.0 / (1.0 + dt * adapt[8]),
              1.0 / (1.0 + dt * adapt[9]), 1.0 / (1.0 + dt * adapt[10]), 1.0 / (1.0 + dt * adapt[11]))
@@ -104,7 +114,7 @@ def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  
         if kind == NONE:
             v_ref[i, 0], v_ref[i, 1] = v_d[i, 0], v_d[i, 1]
             continue
-        s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[i], v_d_dot[i], v[i], gains)
+        s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[i], v_d_dot[i], v[i], sat[i])
         th = theta[i]
         v_ref[i, 0] = s_u * th[0] + g02 * th[2] + g03 * th[3]
         v_ref[i, 1] = s_w * th[1] + g12 * th[2] + g14 * th[4] + g15 * th[5]
@@ -151,15 +161,20 @@ def differentiate_batch(v_d, prev, dt, clip, rate):  # pragma: no cover - compil
 
 @jit
 def regressor_batch(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
-    """v_d, v_d_dot, v: (M, 2); G: (M, 2, 6)."""
+    """v_d, v_d_dot, v: (N, 3, 2); G: (N, 3, 2, 6)."""
     G[:] = 0.0
-    for m in range(v_d.shape[0]):
-        s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[m], v_d_dot[m], v[m], gains)
-        G[m, 0, 0], G[m, 0, 2], G[m, 0, 3] = s_u, g02, g03
-        G[m, 1, 1], G[m, 1, 2], G[m, 1, 4], G[m, 1, 5] = s_w, g12, g14, g15
+    sat = np.empty((3, 2))
+    for n in range(v_d.shape[0]):
+        saturation(v_d[n], v[n], gains, sat)
+        for i in range(3):
+            s_u, s_w, g02, g12, g03, g14, g15 = regressor(v_d[n, i], v_d_dot[n, i], v[n, i], sat[i])
+            G[n, i, 0, 0], G[n, i, 0, 2], G[n, i, 0, 3] = s_u, g02, g03
+            G[n, i, 1, 1], G[n, i, 1, 2], G[n, i, 1, 4], G[n, i, 1, 5] = s_w, g12, g14, g15
 
 
 @jit
 def compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
+    sat = np.empty((3, 2))
     for n in range(v_d.shape[0]):
-        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], dt, gains, v_ref[n])
+        saturation(v_d[n], v[n], gains, sat)
+        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], sat, dt, v_ref[n])

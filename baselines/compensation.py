@@ -80,11 +80,12 @@ class CompensatorGains:
 
 
 def regressor(v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, gains: CompensatorGains) -> np.ndarray:
-    """G (..., 2, 6) of eq. 10, so that eq. 9 is v_ref = G theta^."""
+    """G (..., 3, 2, 6) of eq. 10 from v_d, v_d_dot, v (..., 3, 2), so that eq. 9 is
+    v_ref = G theta^ per robot."""
     v_d, v_d_dot, v = np.broadcast_arrays(*(np.asarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v)))
     G = np.empty(v_d.shape[:-1] + (2, 6))
-    flat = [np.ascontiguousarray(z).reshape(-1, 2) for z in (v_d, v_d_dot, v)]
-    _kernels.regressor_batch(*flat, gains.as_array(), G.reshape(-1, 2, 6))
+    flat = [np.ascontiguousarray(z).reshape(-1, 3, 2) for z in (v_d, v_d_dot, v)]
+    _kernels.regressor_batch(*flat, gains.as_array(), G.reshape(-1, 3, 2, 6))
     return G
 
 

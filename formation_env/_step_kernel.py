@@ -20,7 +20,14 @@ import math
 
 import numpy as np
 
-from baselines._kernels import compensate, control_law, differentiate, formation_error, robot_velocities
+from baselines._kernels import (
+    compensate,
+    control_law,
+    differentiate,
+    formation_error,
+    robot_velocities,
+    saturation,
+)
 from formation_env._geometry_kernel import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
 from formation_env._kernels import rk4_inplace
@@ -149,8 +156,6 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
             for i in range(3):
                 for j in range(2):
                     v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
-            if layer == RESIDUAL:
-                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], dt, gains, v_base[n])
         # observation (layout: the PettingZoo env's docstring)
         xd = inverse_cs(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 3], q_des[n, 4], q_des[n, 5])
         # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
@@ -175,9 +180,6 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
                     _put(obs, n, i, 23 + j, v_d[n, i, j] * cfg[INV_V_MAX + j], clip)
                     _put(obs, n, i, 25 + j, v_d_dot[n, i, j] * cfg[INV_ACC_SCALE + j], clip)
                     _put(obs, n, i, 27 + j, v_err[n, i, j] * cfg[INV_V_MAX + j], clip)
-            if layer == RESIDUAL:
-                for j in range(2):
-                    _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)
         flags[n, 4] = degen
         if not stepping:
             continue
@@ -210,4 +212,16 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         stats[n, 4] += dt * (e_p * e_p)
         stats[n, 5] += dt * (e_s * e_s)
         stats[n, 6] += dt * (effort / 3.0)
+    if layer == RESIDUAL:  # the baseline compensator under the residual, in two passes
+        sat = np.empty((n_form, 3, 2))
+        for n in range(n_form):
+            if stepping or active[n]:
+                saturation(v_d[n], vel[n], gains, sat[n])
+        for n in range(n_form):
+            if stepping or active[n]:
+                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat[n], dt,
+                           v_base[n])
+                for i in range(3):
+                    for j in range(2):
+                        _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)
     return code
