@@ -143,7 +143,6 @@ class FormationCore:
         # running episode indexes: sum Ts ||e|| (P_F, S_F), sum t Ts ||e||, sum Ts ||e||^2, effort
         self._stats = np.zeros((n, 7))
         self._no_noise = np.zeros((n, 3, 5))
-        self._trig = np.zeros((2, n, 3))  # cos, sin of the headings (the kernel's scratch)
         self._everyone = np.ones(n, dtype=bool)
         self._cfg = self._kernel_config()
         if self._controller is not None:
@@ -297,7 +296,7 @@ class FormationCore:
 
         sim = self.sim
         noise = sim.measurement_noise(ahead)
-        code = k.env_step(stepping, active, action, self._cfg, sim._state, self._trig, sim._ep.step,
+        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._trig, sim._ep.step,
                           sim._ref_max,
                           sim._ep.delta, sim._coef, sim._a, sim._limits,
                           self._no_noise if noise is None else noise, self._plans.arrays,

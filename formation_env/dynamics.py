@@ -48,6 +48,7 @@ def rk4_step(
     dt: float,
     substeps: int,
     limits: np.ndarray,
+    trig: np.ndarray | None = None,
 ) -> None:
     """Advance ``state`` in place by ``dt`` [s] with ``substeps`` classic RK4 steps.
 
@@ -60,6 +61,7 @@ def rk4_step(
         coef: (N, 3, 6) from :func:`coefficients`.
         a: (N, 3) point-of-interest offsets [m].
         limits: (4,) [u_max, w_max, du_max, dw_max] (inf disables one).
+        trig: optional (2, N, 3) output, cos and sin of the new headings (else a scratch).
     """
     from formation_env._kernels import rk4_inplace
 
@@ -67,4 +69,5 @@ def rk4_step(
         raise ValueError("state must be a C-contiguous float64 array (it is updated in place)")
     m = state.shape[1] * state.shape[2]  # the kernel sees the robots as one flat axis (views)
     rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2), delta.reshape(m, 2),
-                coef.reshape(m, 6), a.reshape(m), float(dt), int(substeps), limits, np.empty((2, m)))
+                coef.reshape(m, 6), a.reshape(m), float(dt), int(substeps), limits,
+                np.empty((2, m)) if trig is None else trig.reshape(2, m))

@@ -137,6 +137,7 @@ class BatchSimulator:
         self._limits = np.array([lim.u_max, lim.w_max, lim.du_max, lim.dw_max])
         n = self.num_formations
         self._state = np.zeros((5, n, 3))
+        self._trig = np.zeros((2, n, 3))  # the integrator's heading cos/sin (scratch)
         self._a = np.ascontiguousarray(np.broadcast_to(self.robot.a, (n, 3)))
         self._ref_max = np.ascontiguousarray(np.broadcast_to(self.robot.ref_max, (n, 3, 2)))
         self._ep = _Episode(
@@ -300,7 +301,7 @@ class BatchSimulator:
         ep = self._ep
         total = ep.delta if delta is None else ep.delta + as_finite_array(delta, "delta")
         rk4_step(self._state, v_ref, self._ref_max, total, self._coef, self._a, self.dt,
-                 self.substeps, self._limits)
+                 self.substeps, self._limits, self._trig)
         ep.step += 1
 
     def apply_events(self) -> None:
