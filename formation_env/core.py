@@ -15,6 +15,10 @@ Where the agent acts (``action_layer``), per robot, with a normalised action a i
 * ``residual``: v_ref = v_ref_base + a * residual_scale, v_ref_base from the baseline
   compensator (adaptive by default); a = 0 gives the baseline exactly.
 v_ref is then clipped to +-ref_max (the servo accepts no more).
+
+A step is one compiled call (:func:`formation_env._step_kernel.env_step`) over the
+simulator's arrays, the plan table, the controller's state (v_d history, theta^) and the
+buffers below; the Python here validates, allocates and hands out copies.
 """
 
 from __future__ import annotations
@@ -62,8 +66,6 @@ class RewardWeights:
     effort: float = 0.01
     failure: float = 10.0
 
-
-_ONE_HOT = np.eye(3)  # robot index features, row i for robot i
 
 
 class FormationCore:
