@@ -21,6 +21,8 @@ def _axis(offset, velocity, amp, freq, phase, n, i, t):  # pragma: no cover - co
     """Position, velocity, acceleration of axis i (0: x, 1: y) of formation n's centroid."""
     pos, vel, acc = offset[n, i] + velocity[n, i] * t, velocity[n, i], 0.0
     for k in range(amp.shape[2]):
+        if amp[n, i, k] == 0.0:  # padding (and the paper's x axis): nothing to add
+            continue
         arg = freq[n, i, k] * t + phase[n, i, k]
         aw = amp[n, i, k] * freq[n, i, k]
         s = math.sin(arg)
