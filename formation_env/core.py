@@ -246,7 +246,7 @@ class FormationCore:
         else:
             self._plans.write(idx, new_plan)
         q0, _ = new_plan(np.zeros(idx.size))
-        x0 = geometry.inverse(q0).reshape(-1, 3, 2)
+        x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
         heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
         pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
         self.sim.reset(pose0, seed=seed, indices=None if indices is None else idx)
