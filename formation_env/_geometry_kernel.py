@@ -64,10 +64,13 @@ def degenerate(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     """Coincident (< MIN_DISTANCE) or collinear (|sin beta| < MIN_SIN_BETA) robots."""
     d2x, d2y = x1 - x0, y1 - y0
     d3x, d3y = x2 - x0, y2 - y0
-    p, q, r = norm2(d2x, d2y), norm2(d3x, d3y), norm2(x2 - x1, y2 - y1)
-    if p < MIN_DISTANCE or q < MIN_DISTANCE or r < MIN_DISTANCE:
+    # squared side lengths: one square root instead of three
+    p2, q2 = d2x * d2x + d2y * d2y, d3x * d3x + d3y * d3y
+    r2 = (x2 - x1) * (x2 - x1) + (y2 - y1) * (y2 - y1)
+    tiny = MIN_DISTANCE * MIN_DISTANCE
+    if p2 < tiny or q2 < tiny or r2 < tiny:
         return True
-    return abs(d2x * d3y - d2y * d3x) < MIN_SIN_BETA * max(p * q, MIN_DISTANCE * MIN_DISTANCE)
+    return abs(d2x * d3y - d2y * d3x) < MIN_SIN_BETA * max(math.sqrt(p2 * q2), tiny)
 
 
 @inline

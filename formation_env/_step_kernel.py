@@ -186,11 +186,12 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         # reward, episode end and running indexes
         e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
         e_s = math.sqrt(q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2)
-        d_min = math.inf
+        d2_min = math.inf  # squared: no square roots
         for i in range(3):
             k = (i + 1) % 3
-            d_min = min(d_min, norm2(state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]))
-        collision = d_min < cfg[COLLISION]
+            dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
+            d2_min = min(d2_min, dx * dx + dy * dy)
+        collision = d2_min < cfg[COLLISION] * cfg[COLLISION]
         diverged = (not finite) or e_p + e_s > cfg[DIVERGENCE] or degen
         terminated = collision or diverged
         flags[n, 0] = terminated
