@@ -1,5 +1,8 @@
-"""Compiled (numba) kernel of the robot layer. Imported lazily by :mod:`formation_env.dynamics`
-so that ``import formation_env`` stays cheap; see that module for the equations."""
+"""Compiled (numba) kernels of the robot layer: the RK4 integrator (:func:`rk4_inplace`),
+eq. 8's coefficients, and the randomised start of episodes (:func:`start_episodes`, for
+BatchSimulator.reset). Imported lazily by :mod:`formation_env.dynamics` and the simulator
+so that ``import formation_env`` stays cheap; see :mod:`formation_env.dynamics` for the
+equations."""
 
 from __future__ import annotations
 
