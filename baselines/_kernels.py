@@ -32,13 +32,11 @@ def formation_error(q_des, q, err):  # pragma: no cover - compiled
 
 
 @inline
-def control_law(q, q_des, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover - compiled
+def control_law(q_err, q_des_dot, kappa, sat, q_dot_ref):  # pragma: no cover - compiled
     """Eq. 6: q_dot_ref = q_des_dot + clip(kappa q_err, -sat, sat) (sat = inf: no
-    saturation); q_err is left in q_dot_ref's place first."""
-    formation_error(q_des, q, q_dot_ref)
+    saturation); q_err from :func:`formation_error`."""
     for j in range(6):
-        fb = min(max(kappa[j] * q_dot_ref[j], -sat[j]), sat[j])
-        q_dot_ref[j] = q_des_dot[j] + fb
+        q_dot_ref[j] = q_des_dot[j] + min(max(kappa[j] * q_err[j], -sat[j]), sat[j])
 
 
 @inline
@@ -75,6 +73,13 @@ def _tanh(x):  # pragma: no cover - compiled
 
 
 @inline
+def saturated(e, j, gains):  # pragma: no cover - compiled
+    """T of eq. 9 for component j (0: u, 1: w) of a velocity error e: l_j tanh(k_j / l_j e),
+    gains = [k_u, k_w, l_u, l_w]."""
+    return gains[2 + j] * _tanh(gains[j] / gains[2 + j] * e)
+
+
+@inline
 def saturation(v_d, v, gains, sat):  # pragma: no cover - compiled
     """T(v_d - v) of eq. 9 for the three robots of a formation into sat (3, 2):
     [l_u tanh(k_u / l_u u_err), l_w tanh(k_w / l_w w_err)], gains = [k_u, k_w, l_u, l_w].
@@ -83,7 +88,7 @@ def saturation(v_d, v, gains, sat):  # pragma: no cover - compiled
     before compensating)."""
     for i in range(3):
         for j in range(2):
-            sat[i, j] = gains[2 + j] * _tanh(gains[j] / gains[2 + j] * (v_d[i, j] - v[i, j]))
+            sat[i, j] = saturated(v_d[i, j] - v[i, j], j, gains)
 
 
 @inline
@@ -142,8 +147,10 @@ def error_batch(q_des, q, out):  # pragma: no cover - compiled
 
 @jit
 def control_batch(q, q_des, q_des_dot, kappa, sat, out):  # pragma: no cover - compiled
+    err = np.empty(6)
     for n in range(q.shape[0]):
-        control_law(q[n], q_des[n], q_des_dot[n], kappa, sat, out[n])
+        formation_error(q_des[n], q[n], err)
+        control_law(err, q_des_dot[n], kappa, sat, out[n])
 
 
 @jit
@@ -157,6 +164,14 @@ def velocities_batch(q, q_dot_ref, psi, a, out):  # pragma: no cover - compiled
 def differentiate_batch(v_d, prev, dt, clip, rate):  # pragma: no cover - compiled
     for n in range(v_d.shape[0]):
         differentiate(v_d[n], prev[n], dt, clip, rate[n])
+
+
+@jit
+def saturated_batch(e, gains, out):  # pragma: no cover - compiled
+    """out (M, 2) = T(e) for velocity errors e (M, 2)."""
+    for m in range(e.shape[0]):
+        for j in range(2):
+            out[m, j] = saturated(e[m, j], j, gains)
 
 
 @jit

@@ -74,9 +74,10 @@ class CompensatorGains:
 
     def saturated_error(self, v_err: np.ndarray) -> np.ndarray:
         """T(v_err) (..., 2): [l_u tanh(k_u/l_u u_err), l_w tanh(k_w/l_w w_err)]."""
-        l = np.array([self.l_u, self.l_w])
-        k = np.array([self.k_u, self.k_w])
-        return l * np.tanh(k / l * v_err)
+        e = np.ascontiguousarray(v_err, dtype=np.float64)
+        out = np.empty(e.shape)
+        _kernels.saturated_batch(e.reshape(-1, 2), self.as_array(), out.reshape(-1, 2))
+        return out
 
 
 def regressor(v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, gains: CompensatorGains) -> np.ndarray:

@@ -150,7 +150,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
         formation_error(q_des[n], q[n], q_err[n])
         if layer != VELOCITY:  # control layer, conversion, compensation (the baseline's)
-            control_law(q[n], q_des[n], q_des_dot[n], kappa, sat, q_dot_ref)
+            control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
             robot_velocities(q[n], r[6:], q_dot_ref, cpsi, spsi, a[n], v_d[n])
             differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
             for i in range(3):

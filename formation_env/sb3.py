@@ -85,13 +85,9 @@ class FormationVecEnv(VecEnv):
             episodes = [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
             limit = (trunc[idx] & ~term[idx]).tolist()
             for j, k in enumerate(idx.tolist()):
-                ep, lim = episodes[j], limit[j]
-                infos[3 * k] = {"terminal_observation": final[3 * j], "TimeLimit.truncated": lim,
-                                "episode_metrics": ep}
-                infos[3 * k + 1] = {"terminal_observation": final[3 * j + 1], "TimeLimit.truncated": lim,
-                                    "episode_metrics": ep}
-                infos[3 * k + 2] = {"terminal_observation": final[3 * j + 2], "TimeLimit.truncated": lim,
-                                    "episode_metrics": ep}
+                for i in range(3):
+                    infos[3 * k + i] = {"terminal_observation": final[3 * j + i],
+                                        "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j]}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
         self._obs = obs.reshape(self.num_envs, -1)  # the core's fresh array of this step
         return self._obs, rewards, dones, infos

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 from typing import Any
 
@@ -50,12 +51,12 @@ class Scenario:
         n = len(seeds)
         if self.plan == "random":
             return random_plan(seeds, episodes, **self.plan_kwargs)
-        # the same plan for every formation: built (and checked) once, then repeated
-        single = self.__dict__.get("_single_plan")
-        if single is None:
-            single = make_plan(self.plan, n=1, **self.plan_kwargs)
-            object.__setattr__(self, "_single_plan", single)
-        return single.select(np.zeros(n, dtype=np.int64))
+        return self._single_plan.select(np.zeros(n, dtype=np.int64))
+
+    @cached_property
+    def _single_plan(self) -> FormationPlan:
+        """A fixed plan is the same for every formation: built (and checked) once."""
+        return make_plan(self.plan, n=1, **self.plan_kwargs)
 
     @property
     def is_random_plan(self) -> bool:

@@ -322,14 +322,6 @@ class BatchSimulator:
         without actuator limits can overflow); such a formation must be reset."""
         return ~np.isfinite(self._state).all(axis=(0, 2))
 
-    def zero_diverged(self) -> np.ndarray:
-        """Zero the state of diverged formations (see :attr:`diverged`) and return their mask,
-        so that observations stay finite until the caller resets them."""
-        bad = self.diverged
-        if bad.any():
-            self._state[:, bad] = 0.0
-        return bad
-
     # ------------------------------------------------------------------ sensors
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured (pose (N, 3, 3), velocity (N, 3, 2)): the true state plus sensor noise.
