@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from formation_env import geometry
-from formation_env.errors import InputError
+from formation_env.errors import InputError, ResetNeeded
 
 RENDER_MODES = ["human", "rgb_array"]
 
@@ -28,7 +28,7 @@ class RenderMixin:
             return None
         s = self.core.signals
         if not s:
-            raise RuntimeError("render() before reset()")
+            raise ResetNeeded("render() before reset(); call reset() first")
         if self._renderer is None:
             from formation_env.render import FormationRenderer
 

@@ -45,7 +45,7 @@ INV_ERR_SCALE, INV_QDOT_SCALE = 18, 24  # six each
 CFG_SIZE = 30
 
 # error codes returned by the kernel
-OK, BAD_ACTION, PATH_STOPPED = 0, 1, 2
+OK, PATH_STOPPED = 0, 2
 
 
 @inline
@@ -78,7 +78,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         flags: (N, 5) bool output [terminated, truncated, collision, diverged, degenerate].
         stats: (N, 7) running [IAE_P, IAE_S, ITAE_P, ITAE_S, SSE_P, SSE_S, effort].
     Returns:
-        OK, BAD_ACTION (a non-finite action; nothing was changed) or PATH_STOPPED.
+        OK or PATH_STOPPED.
     """
     n_form = state.shape[1]
     dt = cfg[DT]
@@ -88,12 +88,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
     offset, velocity, amp, freq, phase, times, shapes, transition = plan
     kappa, sat, rate_clip, prev_vd = ctrl
     kind, theta, bounds, adapt, gains = comp
-    if stepping:
-        for n in range(n_form):
-            for i in range(3):
-                for j in range(2):
-                    if not math.isfinite(action[n, i, j]):
-                        return BAD_ACTION
+    if stepping:  # the caller has checked that every action is finite
         for n in range(n_form):
             for i in range(3):
                 for j in range(2):

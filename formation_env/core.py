@@ -23,21 +23,25 @@ buffers below; the Python here validates, allocates and hands out copies.
 
 from __future__ import annotations
 
+import inspect
+import numbers
 import warnings
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from formation_env import geometry
-from formation_env.errors import ConfigError, InputError
+from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.planning import FormationPlan, PlanTable
-from formation_env.rng import entropy_seed
+from formation_env.rng import entropy_seed, formation_keys
 from formation_env.robots import RobotParams
 from formation_env.scenarios import Scenario, get_scenario
 from formation_env.simulator import BatchSimulator
+from formation_env.validation import config_int, config_real
 
-__all__ = ["ACTION_LAYERS", "DEFAULT_KAPPA", "FormationCore", "RewardWeights"]
+__all__ = ["ACTION_LAYERS", "DEFAULT_KAPPA", "FormationCore", "RewardWeights", "make_core"]
 
 ACTION_LAYERS = ("velocity", "compensation", "residual")
 RESIDUAL_BASES = ("adaptive", "fixed", "none")
@@ -65,6 +69,63 @@ class RewardWeights:
     velocity: float = 0.1
     effort: float = 0.01
     failure: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # finite and >= 0: a NaN weight would poison every return
+            object.__setattr__(self, f.name, config_real(getattr(self, f.name), f"RewardWeights.{f.name}",
+                                                         low=0.0))
+
+    @classmethod
+    def coerce(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
+        """A RewardWeights from itself, None (the defaults) or a dict of overrides
+        ({"velocity": 0.5}, as the ``train`` configs write them)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            unknown = sorted(set(value) - {f.name for f in fields(cls)})
+            if unknown:
+                raise ConfigError(f"unknown reward weight(s) {unknown}; known: "
+                                  f"{', '.join(f.name for f in fields(cls))}")
+            return cls(**value)
+        raise ConfigError(f"reward must be a RewardWeights or a dict of weights, got {type(value).__name__}")
+
+
+def coerce_robot(value: RobotParams | str | Sequence[str] | None) -> RobotParams:
+    """RobotParams from itself, None (the Pioneer default), a preset name ("robulab10") or
+    three preset names (a heterogeneous formation)."""
+    if value is None:
+        return RobotParams()
+    if isinstance(value, RobotParams):
+        return value
+    if isinstance(value, str):
+        return RobotParams.from_presets(value)
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return RobotParams.from_presets(tuple(value))
+    raise ConfigError(f"robot must be a RobotParams, a preset name or three preset names, "
+                      f"got {type(value).__name__}")
+
+
+def coerce_kappa(value: float | Sequence[float], dt: float) -> tuple[float, ...]:
+    """The six control-layer gains of eq. 6 [1/s] from one scalar or six values.
+
+    Each must be finite, > 0 and below 2 / dt: eq. 6 run every Ts makes the error of an
+    ideal inner loop evolve as e+ = (1 - kappa Ts) e, which diverges for kappa Ts > 2 (and
+    a huge kappa overflows the observations)."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        value = (value,) * 6
+    try:
+        gains = tuple(value)
+    except TypeError:
+        raise ConfigError(f"kappa must be a number or 6 numbers, got {type(value).__name__}") from None
+    if len(gains) != 6:
+        raise ConfigError(f"kappa must be a number or 6 numbers, got {len(gains)}")
+    out = tuple(config_real(k, f"kappa[{i}]", low=0.0, strict=True) for i, k in enumerate(gains))
+    if max(out) * dt >= 2.0:
+        raise ConfigError(f"kappa * dt must be < 2 (the discrete control loop of eq. 6 is unstable "
+                          f"beyond), got kappa {max(out):g} with dt {dt:g}")
+    return out
 
 
 
@@ -105,33 +166,46 @@ class FormationCore:
         collision_distance: float = 0.3,
         divergence_error: float = 5.0,
     ) -> None:
-        if action_layer not in ACTION_LAYERS:
+        if not isinstance(action_layer, str) or action_layer not in ACTION_LAYERS:
             raise ConfigError(f"unknown action_layer {action_layer!r}; known: {', '.join(ACTION_LAYERS)}")
-        if residual_base not in RESIDUAL_BASES:
+        if not isinstance(residual_base, str) or residual_base not in RESIDUAL_BASES:
             raise ConfigError(f"unknown residual_base {residual_base!r}; known: {', '.join(RESIDUAL_BASES)}")
+        estimate_error = config_real(estimate_error, "estimate_error")
         if not -1.0 < estimate_error < 10.0:
             raise ConfigError(f"estimate_error must be in (-1, 10), got {estimate_error!r}")
-        self.scenario = get_scenario(scenario)
+        self._scenario = get_scenario(scenario)
         self.action_layer = action_layer
-        self.robot = robot or RobotParams()
-        self.sim = BatchSimulator(num_formations, self.robot, dt, substeps, self.scenario.randomization)
+        self.robot = coerce_robot(robot)
+        lim = self.robot.limits
+        if action_layer != "residual" and not np.isfinite(self.robot.ref_max).all():
+            raise ConfigError(f"action_layer {action_layer!r} maps actions to v_ref = a * ref_max and "
+                              f"needs finite velocity limits (ActuatorLimits u_max, w_max), got "
+                              f"{lim.u_max}, {lim.w_max}")
+        self.sim = BatchSimulator(num_formations, self.robot, dt, substeps, self._scenario.randomization)
         self.n = self.sim.num_formations
         self.dt = self.sim.dt
-        self._max_cycles_arg = max_cycles
-        self.max_cycles = self._resolve_max_cycles()
-        self.reward_weights = reward or RewardWeights()
-        self.collision_distance = float(collision_distance)
-        self.divergence_error = float(divergence_error)
-        lim = self.robot.limits
-        self.v_max = np.array([lim.u_max, lim.w_max])  # observation scale of velocities
+        self._max_cycles_arg = None if max_cycles is None else config_int(max_cycles, "max_cycles")
+        self._max_cycles = self._resolve_max_cycles(self._max_cycles_arg, self._scenario)
+        self.reward_weights = RewardWeights.coerce(reward)
+        # squared distances in the kernel: a negative or NaN distance must not pass as |d|
+        self.collision_distance = config_real(collision_distance, "collision_distance", low=0.0)
+        self.divergence_error = config_real(divergence_error, "divergence_error", low=0.0, strict=True,
+                                            allow_inf=True)
+        # observation scales; a limit switched off (inf) is observed in plain units, not as 0
+        self.v_max = np.where(np.isfinite([lim.u_max, lim.w_max]), [lim.u_max, lim.w_max], 1.0)
         self.ref_max = self.robot.ref_max  # (3, 2) action scale and clip of v_ref
         self.acc_scale = np.where(np.isfinite([lim.du_max, lim.dw_max]), [lim.du_max, lim.dw_max], 1.0)
-        self.residual_scale = np.asarray(residual_scale, dtype=np.float64)
-        if self.residual_scale.shape != (2,) or np.any(self.residual_scale <= 0):
-            raise ConfigError(f"residual_scale must be 2 values > 0, got {residual_scale!r}")
-        self.kappa = tuple(kappa)
+        try:
+            scale = tuple(config_real(v, f"residual_scale[{i}]", low=0.0, strict=True)
+                          for i, v in enumerate(residual_scale))
+        except TypeError:
+            scale = ()
+        if len(scale) != 2:
+            raise ConfigError(f"residual_scale must be 2 values > 0 [m/s, rad/s], got {residual_scale!r}")
+        self.residual_scale = np.array(scale)
+        self.kappa = coerce_kappa(kappa, self.dt)
         self.residual_base = residual_base
-        self.estimate_error = float(estimate_error)
+        self.estimate_error = estimate_error
         self._controller = self._make_controller() if action_layer != "velocity" else None
         self.obs_dim = {"velocity": 23, "compensation": 29, "residual": 31}[action_layer]
         self._plans: PlanTable | None = None
@@ -170,17 +244,25 @@ class FormationCore:
         return cfg
 
     # ------------------------------------------------------------------ construction
-    def _resolve_max_cycles(self) -> int:
-        if self._max_cycles_arg is not None:
-            if int(self._max_cycles_arg) < 1:
-                raise ConfigError(f"max_cycles must be >= 1, got {self._max_cycles_arg!r}")
-            return int(self._max_cycles_arg)
-        return int(round(self.scenario.duration / self.dt))
+    def _resolve_max_cycles(self, value: int | None, scenario: Scenario) -> int:
+        if value is not None:
+            return value
+        return max(1, int(round(scenario.duration / self.dt)))
+
+    @property
+    def max_cycles(self) -> int:
+        """Steps before truncation (settable; None: the scenario's duration / dt)."""
+        return self._max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int | None) -> None:
+        self.set_max_cycles(value)
 
     def set_max_cycles(self, value: int | None) -> None:
         """Change the truncation length (None: the scenario's duration / dt)."""
-        self._max_cycles_arg = value
-        self.max_cycles = self._resolve_max_cycles()
+        arg = None if value is None else config_int(value, "max_cycles")
+        self._max_cycles_arg = arg
+        self._max_cycles = self._resolve_max_cycles(arg, self._scenario)
         self._cfg = self._kernel_config()
 
     def _make_controller(self):
@@ -199,12 +281,28 @@ class FormationCore:
         return None if self._plans is None else self._plans.plan
 
     # ------------------------------------------------------------------ reset
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario new episodes are drawn from (settable: a name or a Scenario; takes
+        effect at each formation's next reset, auto-resets included)."""
+        return self._scenario
+
+    @scenario.setter
+    def scenario(self, value: str | Scenario) -> None:
+        self.set_scenario(value)
+
     def set_scenario(self, scenario: str | Scenario) -> None:
         """Switch scenario (takes effect at the next reset of each formation)."""
-        self.scenario = get_scenario(scenario)
-        self.sim.randomization = self.scenario.randomization
-        self.max_cycles = self._resolve_max_cycles()
+        new = get_scenario(scenario)
+        self._scenario = new
+        self.sim.randomization = new.randomization
+        self._max_cycles = self._resolve_max_cycles(self._max_cycles_arg, new)
         self._cfg = self._kernel_config()
+
+    @property
+    def started(self) -> bool:
+        """True once reset() has run (step() needs it)."""
+        return self._plans is not None
 
     def reset(self, seed: int | None = None, indices: np.ndarray | None = None,
               options: dict[str, Any] | None = None) -> np.ndarray:
@@ -218,29 +316,34 @@ class FormationCore:
 
     def restart(self, seed: int | None = None, indices: np.ndarray | None = None,
                 options: dict[str, Any] | None = None) -> None:
-        """:meth:`reset` without copying the observations out (they are in ``_obs``)."""
-        if options:
+        """:meth:`reset` without copying the observations out (they are in ``_obs``).
+
+        Every argument is checked before anything changes: a rejected reset changes nothing."""
+        scenario = None
+        if options is not None:
+            if not isinstance(options, Mapping):
+                raise InputError(f"options must be a dict or None, got {type(options).__name__}")
             unknown = set(options) - {"scenario"}
             if unknown:  # PettingZoo's own API test passes arbitrary options: warn, not raise
                 warnings.warn(f"ignoring unknown reset option(s) {sorted(unknown)}; known: ['scenario']",
                               stacklevel=3)
             if "scenario" in options:
-                self.set_scenario(options["scenario"])
-        idx = np.arange(self.n) if indices is None else np.asarray(indices, dtype=np.int64)
-        if self._plans is None and indices is not None:
-            raise RuntimeError("the first reset must reset every formation (indices=None)")
-        if seed is None and self._plans is None:
-            seed = entropy_seed()
-        # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
-        # seed, each formation its own next episode. The plan is drawn from the same keys.
+                scenario = get_scenario(options["scenario"])
+        first = self._plans is None
+        if first and indices is not None:
+            raise ResetNeeded("the first reset must reset every formation (indices=None)")
+        idx = np.arange(self.n) if indices is None else self.sim._indices(indices)
         if seed is not None:
-            if not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise InputError(f"seed must be an int >= 0, got {seed!r}")
-            seed = int(seed)
-            keys, episodes = np.uint64(seed) + idx.astype(np.uint64), np.zeros(idx.size, np.uint64)
+            keys, episodes = formation_keys(seed, idx), np.zeros(idx.size, np.uint64)
+        elif first:
+            keys, episodes = formation_keys(entropy_seed(), idx), np.zeros(idx.size, np.uint64)
         else:
             keys, episodes = self.sim._ep.seed[idx], self.sim._ep.episode[idx] + np.uint64(1)
-        new_plan = self.scenario.make_plan(keys, episodes)
+        # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
+        # seed, each formation its own next episode. The plan is drawn from the same keys.
+        new_plan = (scenario or self._scenario).make_plan(keys, episodes)
+        if scenario is not None:
+            self.set_scenario(scenario)
         if indices is None:
             self._plans = PlanTable(new_plan)
         else:
@@ -249,7 +352,10 @@ class FormationCore:
         x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
         heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
         pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
-        self.sim.reset(pose0, seed=seed, indices=None if indices is None else idx)
+        if seed is None and not first:
+            self.sim.reset(pose0, indices=idx)
+        else:
+            self.sim.reset(pose0, seed=keys, indices=idx)
         self._buf[-1][idx] = 0.0  # previous action
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
@@ -282,11 +388,18 @@ class FormationCore:
         ``_flags`` (N, 5: terminated, truncated, collision, diverged, degenerate), valid
         until the next step."""
         if self._plans is None:
-            raise RuntimeError("call reset() before step()")
-        arr = np.asarray(action, dtype=np.float64)
+            raise ResetNeeded("step() before reset(); call reset() first")
+        try:
+            arr = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"action must be a numeric array of shape ({self.n}, 3, 2), "
+                             f"got {type(action).__name__}") from None
         if arr.shape != (self.n, 3, 2):
             raise InputError(f"action must have shape ({self.n}, 3, 2) (formations, robots, "
                              f"[u, w]), got {arr.shape}")
+        # checked here, before the payload events and the kernel change anything
+        if not np.isfinite(arr).all():
+            raise InputError("action contains NaN or inf")
         self.sim.apply_events()
         # a fresh observation array each step (cheaper than filling one buffer and copying
         # it out); a partial reset afterwards writes its rows into this same array
@@ -304,8 +417,6 @@ class FormationCore:
                           self._no_noise if noise is None else noise, self._plans.arrays,
                           self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
                           self._flags, self._stats)
-        if code == k.BAD_ACTION:
-            raise InputError("action contains NaN or inf")
         if code == k.PATH_STOPPED:  # the plan's own check gives the message
             self._plan(sim.t)
 
@@ -349,6 +460,17 @@ class FormationCore:
                 "ITAE_P": st[:, 2].copy(), "ITAE_S": st[:, 3].copy(),
                 "RMSE_P": np.sqrt(st[:, 4] / duration), "RMSE_S": np.sqrt(st[:, 5] / duration),
                 "effort": st[:, 6].copy()}
+
+
+def make_core(num_formations: int, owner: str, **kwargs: Any) -> FormationCore:
+    """FormationCore(num_formations, **kwargs) for a face called ``owner``; an unknown
+    keyword is a ConfigError listing the known ones (not a TypeError from deep inside)."""
+    known = [p for p in inspect.signature(FormationCore.__init__).parameters
+             if p not in ("self", "num_formations")]
+    unknown = sorted(set(kwargs) - set(known))
+    if unknown:
+        raise ConfigError(f"{owner}: unknown argument(s) {unknown}; known: {', '.join(known)}")
+    return FormationCore(num_formations, **kwargs)
 
 
 #: control-layer parameters passed (unused) to the kernel for the velocity layer

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "DegenerateFormationError", "FormationEnvError", "InputError"]
+from gymnasium.error import ResetNeeded as _GymResetNeeded
+
+__all__ = ["ConfigError", "DegenerateFormationError", "FormationEnvError", "InputError", "ResetNeeded"]
 
 
 class FormationEnvError(Exception):
@@ -19,3 +21,10 @@ class InputError(FormationEnvError, ValueError):
 
 class DegenerateFormationError(FormationEnvError, ValueError):
     """Robots are coincident or collinear, or a desired shape is not a triangle."""
+
+
+class ResetNeeded(FormationEnvError, _GymResetNeeded, RuntimeError):
+    """step() (or render()) before the first reset(), or after the episode ended.
+
+    Also a ``gymnasium.error.ResetNeeded`` (what Gymnasium's OrderEnforcing raises) and a
+    RuntimeError, so code catching either keeps working."""

@@ -9,8 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from formation_env._rendering import RenderMixin, check_render_mode
-from formation_env.core import OBS_CLIP, FormationCore
-from formation_env.errors import InputError
+from formation_env.core import OBS_CLIP, make_core
+from formation_env.errors import InputError, ResetNeeded
 
 __all__ = ["FormationGymEnv"]
 
@@ -31,8 +31,9 @@ class FormationGymEnv(RenderMixin, gym.Env):
     def __init__(self, scenario: str = "paper", action_layer: str = "velocity",
                  max_cycles: int | None = None, render_mode: str | None = None,
                  **kwargs: Any) -> None:
-        self.core = FormationCore(1, scenario=scenario, action_layer=action_layer,
-                                  max_cycles=max_cycles, **kwargs)
+        self.core = make_core(1, "Formation-v0", scenario=scenario, action_layer=action_layer,
+                              max_cycles=max_cycles, **kwargs)
+        self._done = True  # no episode running until reset()
         self.render_mode = check_render_mode(render_mode)
         d = 3 * self.core.obs_dim
         self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
@@ -41,15 +42,23 @@ class FormationGymEnv(RenderMixin, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         obs = self.core.reset(seed=seed, options=options)
+        self._done = False
         self._reset_render()
         return obs.reshape(-1), {}
 
     def step(self, action: np.ndarray):
-        a = np.asarray(action, dtype=np.float64)
+        if self._done:  # the same rule and message as the PettingZoo face
+            raise ResetNeeded("step() before reset(); call reset() first" if not self.core.started
+                              else "step() on a finished episode; call reset()")
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"action must be numeric with shape (6,), got {type(action).__name__}") from None
         if a.shape != (6,):
             raise InputError(f"action must have shape (6,) = 3 robots x [u, w], got {a.shape}")
         obs, reward, term, trunc, info = self.core.step(a.reshape(1, 3, 2))
         te, tr = bool(term[0]), bool(trunc[0])
+        self._done = te or tr
         out: dict[str, Any] = {}
         if te or tr:
             out["episode_metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics().items()}

@@ -9,8 +9,8 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from formation_env._rendering import RenderMixin, check_render_mode
-from formation_env.core import OBS_CLIP, FormationCore
-from formation_env.errors import InputError
+from formation_env.core import OBS_CLIP, make_core
+from formation_env.errors import InputError, ResetNeeded
 
 __all__ = ["AGENTS", "FormationParallelEnv", "env", "parallel_env"]
 
@@ -88,8 +88,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     def __init__(self, scenario: str = "paper", action_layer: str = "velocity",
                  max_cycles: int | None = None, render_mode: str | None = None,
                  **kwargs: Any) -> None:
-        self.core = FormationCore(1, scenario=scenario, action_layer=action_layer,
-                                  max_cycles=max_cycles, **kwargs)
+        self.core = make_core(1, "parallel_env", scenario=scenario, action_layer=action_layer,
+                              max_cycles=max_cycles, **kwargs)
         self.render_mode = check_render_mode(render_mode)
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
@@ -125,7 +125,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
 
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
-            raise RuntimeError("step() called on a finished episode; call reset()")
+            raise ResetNeeded("step() before reset(); call reset() first" if not self.core.started
+                              else "step() on a finished episode; call reset()")
         self.core.advance(self._gather(actions))
         core = self.core
         self._obs = obs = core._obs[0].copy()

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STREAM_NOISE", "STREAM_OFFSET", "STREAM_RESET", "entropy_seed", "normal", "uniform"]
+__all__ = ["STREAM_NOISE", "STREAM_OFFSET", "STREAM_RESET", "entropy_seed", "formation_keys", "normal",
+           "seed_key", "uniform"]
 
 STREAM_RESET = 1  #: randomisation drawn at reset (theta scaling, offsets, events)
 STREAM_NOISE = 2  #: sensor noise drawn every step
@@ -47,6 +48,36 @@ def normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, strea
     out = np.empty((u.shape[0], lanes))
     box_muller(u, out)
     return out
+
+
+_KEY_SPACE = 1 << 64
+
+
+def seed_key(seed: object, name: str = "seed") -> int:
+    """The 64-bit key of a user seed: any int >= 0 (Python or numpy, as Gymnasium accepts).
+
+    Seeds below 2**64 are their own key (so every seed that worked before keeps its
+    numbers); larger ones are folded by SHA-256 of their decimal digits, so 2**64 and 0
+    are different streams. Raises InputError for negative, non-integral or bool-free junk.
+    """
+    import hashlib
+    import numbers
+
+    from formation_env.errors import InputError
+
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise InputError(f"{name} must be an int >= 0, got {type(seed).__name__} {seed!r}")
+    seed = int(seed)
+    if seed < _KEY_SPACE:
+        return seed
+    return int.from_bytes(hashlib.sha256(str(seed).encode()).digest()[:8], "little")
+
+
+def formation_keys(seed: object, indices: np.ndarray) -> np.ndarray:
+    """(len(indices),) uint64 keys of formations ``indices`` of a batch seeded ``seed``:
+    seed_key(seed) + k modulo 2**64 (formation k of the batch gets seed + k)."""
+    idx = np.asarray(indices, dtype=np.uint64)
+    return np.uint64(seed_key(seed)) + idx  # array arithmetic wraps modulo 2**64
 
 
 def entropy_seed() -> int:

@@ -17,8 +17,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from formation_env.core import OBS_CLIP, FormationCore
-from formation_env.errors import InputError
+from formation_env.core import OBS_CLIP, FormationCore, make_core
+from formation_env.errors import ConfigError, InputError
+from formation_env.rng import seed_key
 
 __all__ = ["FormationVecEnv", "make_vec_env"]
 
@@ -36,7 +37,9 @@ class FormationVecEnv(VecEnv):
     render_mode = None  # no rendering from the VecEnv (render a parallel_env instead)
 
     def __init__(self, num_formations: int, eval_seed: int | None = None, **kwargs: Any) -> None:
-        self.core = FormationCore(num_formations, **kwargs)
+        if eval_seed is not None:
+            seed_key(eval_seed, "eval_seed")
+        self.core: FormationCore = make_core(num_formations, "make_vec_env", **kwargs)
         self.eval_seed = eval_seed
         d = self.core.obs_dim
         super().__init__(3 * self.core.n, spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32),
@@ -47,6 +50,13 @@ class FormationVecEnv(VecEnv):
     @property
     def num_formations(self) -> int:
         return self.core.n
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """SB3's VecEnv.seed (used at the next reset): formation k gets seed + k. Any int
+        >= 0 works; anything else is an InputError now, not at the reset."""
+        if seed is not None:
+            seed_key(seed)
+        return super().seed(seed)
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0] if self.eval_seed is None else self.eval_seed
@@ -104,7 +114,17 @@ class FormationVecEnv(VecEnv):
         return [getattr(target, attr_name)] * self._count(indices)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        setattr(self.core, attr_name, value)
+        """Set an attribute of the VecEnv or its core (all slots share one core). The core's
+        settable configuration is ``scenario`` and ``max_cycles`` (validated, effective at
+        each formation's next reset / step); any other name is refused rather than set
+        silently where the compiled step would never read it."""
+        if attr_name in _CORE_SETTABLE:
+            setattr(self.core, attr_name, value)
+        elif attr_name in _VEC_SETTABLE:
+            setattr(self, attr_name, value)
+        else:
+            raise ConfigError(f"set_attr: cannot set {attr_name!r}; settable: "
+                              f"{', '.join(_CORE_SETTABLE + _VEC_SETTABLE)}")
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
                    **method_kwargs) -> list[Any]:
@@ -116,6 +136,10 @@ class FormationVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None] * self.num_envs
+
+
+_CORE_SETTABLE = ("scenario", "max_cycles")
+_VEC_SETTABLE = ("eval_seed", "render_mode")
 
 
 def make_vec_env(num_envs: int, **kwargs: Any) -> FormationVecEnv:

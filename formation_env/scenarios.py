@@ -14,6 +14,7 @@ training never sees; the paper-trajectory tests use the paper's path and shapes,
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from types import MappingProxyType
@@ -22,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from formation_env.errors import ConfigError
-from formation_env.planning import FormationPlan, make_plan, random_plan
+from formation_env.planning import PLAN_NAMES, FormationPlan, make_plan, random_plan
 from formation_env.simulator import Randomization
+from formation_env.validation import config_real
 
 __all__ = ["SCENARIOS", "Scenario", "get_scenario"]
 
@@ -45,6 +47,20 @@ class Scenario:
     plan_kwargs: dict[str, Any] = field(default_factory=dict)
     randomization: Randomization = field(default_factory=Randomization)
     duration: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"Scenario.name must be a non-empty string, got {self.name!r}")
+        if self.plan != "random" and self.plan not in PLAN_NAMES:
+            raise ConfigError(f"Scenario.plan: unknown plan {self.plan!r}; known: random, "
+                              f"{', '.join(PLAN_NAMES)}")
+        if not isinstance(self.plan_kwargs, Mapping):
+            raise ConfigError(f"Scenario.plan_kwargs must be a dict, got {type(self.plan_kwargs).__name__}")
+        if not isinstance(self.randomization, Randomization):
+            raise ConfigError(f"Scenario.randomization must be a Randomization, got "
+                              f"{type(self.randomization).__name__}")
+        object.__setattr__(self, "duration", config_real(self.duration, "Scenario.duration", low=0.0,
+                                                         strict=True))
 
     def make_plan(self, seeds: np.ndarray, episodes: np.ndarray) -> FormationPlan:
         """The plans of len(seeds) formations (random ones keyed by seed and episode)."""

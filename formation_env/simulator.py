@@ -18,9 +18,9 @@ import numpy as np
 from formation_env.dynamics import coefficients, rk4_step
 from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import wrap_angle
-from formation_env.rng import STREAM_NOISE, entropy_seed, normal
+from formation_env.rng import STREAM_NOISE, entropy_seed, formation_keys, normal, seed_key
 from formation_env.robots import RobotParams, validate_theta
-from formation_env.validation import as_finite_array
+from formation_env.validation import as_finite_array, config_int, config_real
 
 __all__ = ["PAYLOAD_THETA_INDICES", "BatchSimulator", "Randomization"]
 
@@ -31,10 +31,14 @@ PAYLOAD_THETA_INDICES = (0, 1, 2, 4)
 
 
 def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
-    out = tuple(float(v) for v in value)
-    if len(out) != n or not all(np.isfinite(out)) or min(out) < 0:
+    try:
+        items = tuple(value)
+    except TypeError:
+        items = ()
+    if len(items) != n:
         raise ConfigError(f"Randomization.{name} needs {n} finite values >= 0, got {value!r}")
-    return out
+    return tuple(config_real(v, f"Randomization.{name}[{i}]", low=0.0) for i, v in enumerate(items))
+
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,8 @@ class Randomization:
     init_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
+        for name in ("theta_scale", "payload_prob"):
+            object.__setattr__(self, name, config_real(getattr(self, name), f"Randomization.{name}"))
         if not 0.0 <= self.theta_scale < 1.0:
             raise ConfigError(f"Randomization.theta_scale must be in [0, 1), got {self.theta_scale}")
         if not 0.0 <= self.payload_prob <= 1.0:
@@ -122,16 +128,17 @@ class BatchSimulator:
         substeps: int = 4,
         randomization: Randomization | None = None,
     ) -> None:
-        if not isinstance(num_formations, (int, np.integer)) or num_formations < 1:
+        if isinstance(num_formations, bool) or not isinstance(num_formations, (int, np.integer)) \
+                or num_formations < 1:
             raise ConfigError(f"num_formations must be an int >= 1, got {num_formations!r}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ConfigError(f"dt must be > 0 [s], got {dt!r}")
-        if not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ConfigError(f"substeps must be an int >= 1, got {substeps!r}")
         self.num_formations = int(num_formations)
+        if not isinstance(robot, (RobotParams, type(None))):
+            raise ConfigError(f"robot must be a RobotParams, got {type(robot).__name__}")
+        if not isinstance(randomization, (Randomization, type(None))):
+            raise ConfigError(f"randomization must be a Randomization, got {type(randomization).__name__}")
         self.robot = robot or RobotParams()
-        self.dt = float(dt)
-        self.substeps = int(substeps)
+        self.dt = config_real(dt, "dt", low=0.0, strict=True)  # [s]
+        self.substeps = config_int(substeps, "substeps")
         self.randomization = randomization or Randomization()
         lim = self.robot.limits
         self._limits = np.array([lim.u_max, lim.w_max, lim.du_max, lim.dw_max])
@@ -235,22 +242,17 @@ class BatchSimulator:
         m = idx.size
         if m == 0:
             return
-        ep = self._ep
-        if seed is not None:
-            seeds = np.asarray(seed)
-            if seeds.ndim == 0:
-                seeds = int(seeds) + idx
-            if seeds.shape != (m,) or np.any(seeds < 0):
-                raise InputError(f"seed must be an int >= 0 or {m} ints >= 0, got shape {seeds.shape}")
-            ep.seed[idx] = seeds.astype(np.uint64)
-            ep.episode[idx] = 0
-        elif not self._reset_done:
-            ep.seed[idx] = (entropy_seed() + idx).astype(np.uint64)
-            ep.episode[idx] = 0
+        # everything is validated before anything changes: a rejected reset changes nothing
+        if isinstance(seed, np.ndarray) and seed.ndim == 0:
+            seed = seed.item()
+        if seed is None:
+            keys = None
+        elif isinstance(seed, (list, tuple, np.ndarray)):
+            keys = np.array([seed_key(s) for s in np.asarray(seed, dtype=object).reshape(-1)], np.uint64)
+            if np.ndim(seed) != 1 or keys.shape != (m,):
+                raise InputError(f"seed must be an int >= 0 or {m} ints >= 0, got shape {np.shape(seed)}")
         else:
-            ep.episode[idx] += np.uint64(1)
-        self._reset_done = True
-
+            keys = formation_keys(seed, idx)
         pose = self._per_formation(initial_pose, (3, 3), m, "initial_pose")
         vel = (np.zeros((m, 3, 2)) if initial_velocity is None
                else self._per_formation(initial_velocity, (3, 2), m, "initial_velocity"))
@@ -259,7 +261,18 @@ class BatchSimulator:
         else:
             nominal = self._per_formation(theta, (3, 6), m, "theta")
             validate_theta(nominal)
-        ep.delta[idx] = 0.0 if delta is None else self._per_formation(delta, (3, 2), m, "delta")
+        new_delta = 0.0 if delta is None else self._per_formation(delta, (3, 2), m, "delta")
+        ep = self._ep
+        if keys is not None:
+            ep.seed[idx] = keys
+            ep.episode[idx] = 0
+        elif not self._reset_done:
+            ep.seed[idx] = formation_keys(entropy_seed(), idx)
+            ep.episode[idx] = 0
+        else:
+            ep.episode[idx] += np.uint64(1)
+        self._reset_done = True
+        ep.delta[idx] = new_delta
         r = self.randomization
         from formation_env._kernels import start_episodes
 

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Sequence
 
 import numpy as np
 
 from formation_env.errors import ConfigError, InputError
 
-__all__ = ["as_finite_array", "check_trailing_shape", "require_positive_fields"]
+__all__ = ["as_finite_array", "check_trailing_shape", "config_int", "config_real",
+           "require_positive_fields"]
 
 
 def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.ndarray:
@@ -31,9 +34,40 @@ def check_trailing_shape(arr: np.ndarray, trailing: Sequence[int], name: str) ->
                          f"got {arr.shape}")
 
 
+def config_real(value: object, name: str, *, low: float | None = None, strict: bool = False,
+                allow_inf: bool = False) -> float:
+    """``value`` as a float, or ConfigError naming ``name``: a real number (not a bool or a
+    string), not NaN, finite unless ``allow_inf`` (then +inf only), and >= ``low`` (> with
+    ``strict``)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    x = float(value)
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
+        raise ConfigError(f"{name} must be {'a number' if allow_inf else 'finite'}, got {value!r}")
+    if low is not None and (x <= low if strict else x < low):
+        raise ConfigError(f"{name} must be {'>' if strict else '>='} {low:g}, got {value!r}")
+    return x
+
+
+def config_int(value: object, name: str, *, low: int = 1) -> int:
+    """``value`` as an int >= ``low``, or ConfigError: ints, numpy ints and integral floats
+    (600.0) pass; 2.7, True, "3" and NaN do not (no silent truncation)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if isinstance(value, numbers.Integral):
+        out = int(value)
+    elif math.isfinite(value) and float(value).is_integer():
+        out = int(value)
+    else:
+        raise ConfigError(f"{name} must be an int, got {value!r}")
+    if out < low:
+        raise ConfigError(f"{name} must be >= {low}, got {value!r}")
+    return out
+
+
 def require_positive_fields(obj: object, names: Sequence[str]) -> None:
-    """Raise ConfigError naming the first of ``obj``'s fields ``names`` that is not > 0 (NaN too)."""
+    """Raise ConfigError naming the first of ``obj``'s fields ``names`` that is not > 0
+    (NaN, strings and bools too); +inf passes (a limit switched off)."""
     for name in names:
-        value = getattr(obj, name)
-        if not value > 0:
-            raise ConfigError(f"{type(obj).__name__}.{name} must be > 0, got {value!r}")
+        config_real(getattr(obj, name), f"{type(obj).__name__}.{name}", low=0.0, strict=True,
+                    allow_inf=True)

@@ -184,7 +184,7 @@ def test_bad_input_raises_clear_errors():
         formation_env.parallel_env(scenario="mars")
     with pytest.raises(ConfigError, match="unknown action_layer"):
         formation_env.parallel_env(action_layer="torque")
-    with pytest.raises(TypeError, match="colour"):
+    with pytest.raises(ConfigError, match="unknown argument.*colour"):
         formation_env.parallel_env(colour="red")
     with pytest.raises(InputError, match="render_mode"):
         formation_env.parallel_env(render_mode="ansi")
