@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from formation_env import geometry
-from formation_env.errors import InputError, ResetNeeded
+from formation_env.errors import ConfigError, ResetNeeded
 
 RENDER_MODES = ["human", "rgb_array"]
 
 
 def check_render_mode(render_mode: str | None) -> str | None:
     if render_mode is not None and render_mode not in RENDER_MODES:
-        raise InputError(f"unknown render_mode {render_mode!r}; known: {RENDER_MODES}")
+        raise ConfigError(f"unknown render_mode {render_mode!r}; known: {RENDER_MODES}")
     return render_mode
 
 

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from formation_env._rendering import RenderMixin, check_render_mode
 from formation_env.core import OBS_CLIP, make_core
 from formation_env.errors import InputError, ResetNeeded
+from formation_env.rng import seed_key
 
 __all__ = ["FormationGymEnv"]
 
@@ -40,6 +41,8 @@ class FormationGymEnv(RenderMixin, gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed_key(seed)  # our InputError, before Gymnasium's own seeding sees it
         super().reset(seed=seed)
         obs = self.core.reset(seed=seed, options=options)
         self._done = False

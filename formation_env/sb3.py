@@ -68,7 +68,11 @@ class FormationVecEnv(VecEnv):
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions, dtype=np.float64)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"actions must be numeric with shape ({self.num_envs}, 2), "
+                             f"got {type(actions).__name__}") from None
         if a.shape != (self.num_envs, 2):
             raise InputError(f"actions must have shape ({self.num_envs}, 2) (one [u, w] per robot "
                              f"slot), got {a.shape}")

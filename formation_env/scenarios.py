@@ -14,6 +14,7 @@ training never sees; the paper-trajectory tests use the paper's path and shapes,
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -59,6 +60,13 @@ class Scenario:
         if not isinstance(self.randomization, Randomization):
             raise ConfigError(f"Scenario.randomization must be a Randomization, got "
                               f"{type(self.randomization).__name__}")
+        if self.plan == "random":  # the fixed plans check their keywords when built
+            known = [p for p in inspect.signature(random_plan).parameters
+                     if p not in ("seeds", "episode", "n")]
+            unknown = sorted(set(self.plan_kwargs) - set(known))
+            if unknown:
+                raise ConfigError(f"Scenario.plan_kwargs: random plans do not take {unknown}; "
+                                  f"known: {', '.join(known)}")
         object.__setattr__(self, "duration", config_real(self.duration, "Scenario.duration", low=0.0,
                                                          strict=True))
 

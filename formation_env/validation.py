@@ -22,7 +22,7 @@ def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.nd
         raise InputError(f"{name} must be numeric, got {type(value).__name__}: {exc}") from None
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))
-        raise InputError(f"{name} contains NaN or inf (first at index {tuple(bad[0])})")
+        raise InputError(f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad[0])})")
     return arr
 
 

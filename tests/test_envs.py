@@ -186,7 +186,7 @@ def test_bad_input_raises_clear_errors():
         formation_env.parallel_env(action_layer="torque")
     with pytest.raises(ConfigError, match="unknown argument.*colour"):
         formation_env.parallel_env(colour="red")
-    with pytest.raises(InputError, match="render_mode"):
+    with pytest.raises(ConfigError, match="render_mode"):
         formation_env.parallel_env(render_mode="ansi")
     genv = gym.make("formation_env/Formation-v0")
     genv.reset(seed=0)

@@ -1,37 +1,10 @@
-"""The compiled kernels' plumbing: the cache key and the counter-based RNG."""
-
-from pathlib import Path
+"""The compiled kernels' counter-based RNG (the cache key: test_jit.py)."""
 
 import numpy as np
 
-from formation_env import _jit, rng
+from formation_env import rng
 
-ROOT = Path(__file__).resolve().parents[1]
 MASK = (1 << 64) - 1
-
-
-def test_every_module_with_kernels_is_part_of_the_cache_key():
-    users = {p.resolve() for pkg in ("formation_env", "baselines") for p in (ROOT / pkg).glob("*.py")
-             if "from formation_env._jit import" in p.read_text()}
-    assert users and users <= {Path(p).resolve() for p in _jit.KERNEL_SOURCES}
-
-
-def test_editing_any_kernel_source_moves_the_cache(tmp_path, monkeypatch):
-    """numba checks a cache against its own file only; the key must cover inlined callees."""
-    copies = []
-    for i, src in enumerate(_jit.KERNEL_SOURCES):
-        dst = tmp_path / f"{i}_{src.name}"
-        dst.write_bytes(src.read_bytes())
-        copies.append(dst)
-    monkeypatch.setattr(_jit, "KERNEL_SOURCES", tuple(copies))
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    first = _jit._cache_dir()
-    assert first.startswith(str(tmp_path / "cache"))
-    original = copies[-1].read_bytes()
-    copies[-1].write_bytes(original + b"\n# edited\n")
-    assert _jit._cache_dir() != first
-    copies[-1].write_bytes(original)
-    assert _jit._cache_dir() == first
 
 
 def _splitmix_reference(seed, episode, step, stream, lane):

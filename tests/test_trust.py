@@ -12,6 +12,7 @@ from formation_env.core import FormationCore
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.robots import ActuatorLimits, RobotParams
 from formation_env.sb3 import make_vec_env
+from formation_env.scenarios import Scenario
 
 LAYERS = ("velocity", "compensation", "residual")
 
@@ -149,6 +150,7 @@ BAD_ARGUMENTS = [
     ({"action_layer": ["velocity"]}, "action_layer"),
     ({"scenario": 7}, "scenario"),
     ({"colour": "red"}, "colour"),
+    ({"render_mode": "tv"}, "render_mode"),
 ]
 
 
@@ -164,6 +166,19 @@ def test_bad_arguments_raise_a_config_error_naming_them(face, kwargs, name):
         else:
             make_vec_env(2, **kwargs)
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"plan": "random", "plan_kwargs": {"colour": 1}}, "colour"),
+    ({"plan": "spiral"}, "spiral"),
+    ({"duration": np.nan}, "duration"),
+    ({"duration": 0.0}, "duration"),
+    ({"plan_kwargs": [1]}, "plan_kwargs"),
+    ({"randomization": {"theta_scale": 0.1}}, "randomization"),
+])
+def test_bad_scenarios_are_refused_when_made(kwargs, name):
+    with pytest.raises(ConfigError, match=name):
+        Scenario("mine", **kwargs)
 
 
 @pytest.mark.parametrize("layer", ["velocity", "compensation"])
@@ -289,6 +304,8 @@ def test_bad_seeds_are_refused_everywhere(seed):
         make_vec_env(2).seed(seed)
     with pytest.raises(InputError, match="seed"):
         make_vec_env(2, eval_seed=seed)
+    with pytest.raises(InputError, match="seed"):
+        gymnasium.make("formation_env/Formation-v0").reset(seed=seed)
 
 
 # ---------------------------------------------------------------- misuse
@@ -317,11 +334,16 @@ def test_the_faces_agree_on_stepping_before_reset_and_after_the_end():
         formation_env.parallel_env(render_mode="rgb_array").render()
 
 
-@pytest.mark.parametrize("action", [None, "fast", [[0.0, 0.0]] * 3, np.zeros(5), {"u": 1}])
+@pytest.mark.parametrize("action", [None, "fast", [[0.0, 0.0]] * 2, np.zeros(5), {"u": 1}])
 def test_junk_actions_are_input_errors(action):
     g = gymnasium.make("formation_env/Formation-v0").unwrapped
     g.reset(seed=0)
-    before = snapshot(g.core)
+    venv = make_vec_env(1)
+    venv.reset()
+    before = snapshot(g.core), snapshot(venv.core)
     with pytest.raises(InputError):
         g.step(action)
-    assert_same_state(before, snapshot(g.core))
+    with pytest.raises(InputError):
+        venv.step(action)
+    assert_same_state(before[0], snapshot(g.core))
+    assert_same_state(before[1], snapshot(venv.core))
