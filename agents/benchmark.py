@@ -19,13 +19,18 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
+import io
 from pathlib import Path
 
 import numpy as np
 
 from agents.evaluation import BASELINES, METRICS, TEST_SEED0, load_method, rollout
 from agents.stats import mean_ci95, worst_fraction_mean
+from formation_env.cli import at_least, check_output_dir, check_output_file, command_parser
+from formation_env.files import atomic_path, atomic_write_text, strict_json
+from formation_env.scenarios import SCENARIOS as ALL_SCENARIOS
+from formation_env.scenarios import get_scenario
+from formation_env.validation import config_int
 
 __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "run_benchmark", "summarise"]
 
@@ -55,10 +60,15 @@ def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int =
     With ``reference`` among the methods, each row also gets ``vs_<reference>``: the
     per-seed paired difference (method - reference) of IAE_P and IAE_S, mean and 95 %
     interval (every method runs the same seeds, so the pairing removes the seed-to-seed
-    spread that dominates the unpaired intervals)."""
+    spread that dominates the unpaired intervals). Every method, scenario and count is
+    checked before the first rollout."""
+    config_int(num_seeds, "num_seeds", low=1)
+    config_int(seed0, "seed0", low=0)
+    for sc in scenarios:
+        get_scenario(sc)
+    loaded = {name: load_method(spec, name) for name, spec in methods.items()}
     rows, paths, per_seed = [], {}, {}
-    for name, spec in methods.items():
-        method = load_method(spec, name)
+    for name, method in loaded.items():
         for sc in scenarios:
             runs = rollout(method, sc, num_seeds, seed0, record=(sc == "paper"))
             rows.append(summarise(name, sc, runs))
@@ -92,14 +102,25 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_csv(rows: list[dict], path: Path) -> None:
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["method", "scenario", *[f"{m}_{s}" for m in METRICS for s in ("mean", "ci95")],
-                    "worst10_IAE_P", "worst10_IAE_S", "failure_rate", "num_seeds"])
-        for r in rows:
-            w.writerow([r["method"], r["scenario"], *[r[m][s] for m in METRICS for s in ("mean", "ci95")],
-                        r["worst10"]["IAE_P"], r["worst10"]["IAE_S"], r["failure_rate"], r["num_seeds"]])
+def csv_text(rows: list[dict]) -> str:
+    """The rows as CSV (one line per method and scenario)."""
+    f = io.StringIO(newline="")
+    w = csv.writer(f)
+    w.writerow(["method", "scenario", *[f"{m}_{s}" for m in METRICS for s in ("mean", "ci95")],
+                "worst10_IAE_P", "worst10_IAE_S", "failure_rate", "num_seeds"])
+    for r in rows:
+        w.writerow([r["method"], r["scenario"], *[r[m][s] for m in METRICS for s in ("mean", "ci95")],
+                    r["worst10"]["IAE_P"], r["worst10"]["IAE_S"], r["failure_rate"], r["num_seeds"]])
+    return f.getvalue()
+
+
+def _save(fig, path: Path) -> None:
+    """Write ``fig`` as a PNG atomically and close it."""
+    import matplotlib.pyplot as plt
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
@@ -125,8 +146,7 @@ def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
         ax.legend(fontsize=8)
         ax.grid(axis="y", alpha=0.3)
         files.append(out / f"bar_{m}.png")
-        fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        _save(fig, files[-1])
     fig, axes = plt.subplots(1, len(paths), figsize=(4 * len(paths), 3.5), sharey=True)
     for ax, (meth, (path, desired, _)) in zip(np.atleast_1d(axes), paths.items(), strict=True):
         ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=2, label="desired")
@@ -135,8 +155,7 @@ def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
         ax.set_aspect("equal")
     np.atleast_1d(axes)[0].legend(fontsize=7)
     files.append(out / "trajectories_paper.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, files[-1])
     fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     for meth, (_, _, err) in paths.items():
         t = 0.1 * np.arange(len(err))
@@ -150,33 +169,47 @@ def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
     for ax in axes:
         ax.grid(alpha=0.3)
     files.append(out / "errors_paper.png")
-    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save(fig, files[-1])
     return files
 
 
 def _report(rows: list[dict], paths: dict, out: Path, json_path: Path | None, figures: bool) -> None:
-    out.mkdir(parents=True, exist_ok=True)
+    """Print the table; write benchmark.md/.csv (and figures) in ``out``, the JSON to
+    ``json_path``: each file atomically, all serialised before the first is written."""
     table = markdown(rows)
+    texts = {out / "benchmark.md": table + "\n", out / "benchmark.csv": csv_text(rows)}
+    if json_path:
+        texts[json_path] = strict_json({"results": rows})
     print(table)
-    (out / "benchmark.md").write_text(table + "\n")
-    write_csv(rows, out / "benchmark.csv")
+    for path, text in texts.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, text)
     if figures:
         print("figures:", ", ".join(str(p) for p in plots(rows, paths, out)))
     if json_path:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps({"results": rows}, indent=2))
         print("json:", json_path)
 
 
+def _add_outputs(p, out: str) -> None:
+    p.add_argument("--out", type=Path, default=Path(out), help="directory of benchmark.md/.csv (and figures)")
+    p.add_argument("--json", type=Path, default=None, help="also write the results as JSON here")
+
+
+def _check_outputs(args) -> None:
+    """UsageError unless the outputs can be written (before any computation)."""
+    check_output_dir(args.out, "--out")
+    if args.json:
+        check_output_file(args.json, "--json")
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="formation-env benchmark", description=__doc__.split("\n")[0])
-    p.add_argument("--seeds", type=int, default=20)
-    p.add_argument("--out", type=Path, default=Path("out/benchmark"))
-    p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--no-figures", action="store_true")
+    p = command_parser("formation-env benchmark", __doc__.split("\n")[0])
+    p.add_argument("--seeds", type=at_least(1), default=20, help="test seeds per scenario")
+    _add_outputs(p, "out/benchmark")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     p.add_argument("--quick", action="store_true", help="3 seeds, 2 scenarios (smoke test)")
     args = p.parse_args(argv)
+    _check_outputs(args)
     methods = {b: b for b in BASELINES}
     for name, path in LEARNED.items():
         methods[name] = str(path)
@@ -187,17 +220,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def main_evaluate(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="formation-env evaluate",
-                                description="roll a saved policy or a baseline over scenarios and seeds")
+    p = command_parser("formation-env evaluate", "roll a saved policy or a baseline over scenarios and seeds")
     p.add_argument("policy", help="none | fixed | adaptive | path/to/model.zip (with its .json sidecar)")
-    p.add_argument("--scenario", action="append", default=None,
-                   help=f"repeatable; default: {', '.join(SCENARIOS)}")
-    p.add_argument("--seeds", type=int, default=20)
-    p.add_argument("--seed0", type=int, default=TEST_SEED0)
-    p.add_argument("--out", type=Path, default=Path("out/evaluate"))
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--scenario", action="append", choices=list(ALL_SCENARIOS), default=argparse.SUPPRESS,
+                   help=f"repeatable (default: {', '.join(SCENARIOS)})")
+    p.add_argument("--seeds", type=at_least(1), default=20, help="formations (seeds) per scenario")
+    p.add_argument("--seed0", type=at_least(0), default=TEST_SEED0, help="seed of formation 0")
+    _add_outputs(p, "out/evaluate")
     args = p.parse_args(argv)
-    rows, paths = run_benchmark({Path(args.policy).stem: args.policy}, tuple(args.scenario or SCENARIOS),
-                                args.seeds, args.seed0)
+    _check_outputs(args)
+    scenarios = tuple(getattr(args, "scenario", SCENARIOS))
+    rows, paths = run_benchmark({Path(args.policy).stem: args.policy}, scenarios, args.seeds, args.seed0)
     _report(rows, paths, args.out, args.json, figures=False)
     return 0

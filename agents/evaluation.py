@@ -10,13 +10,16 @@ counts; later auto-reset episodes are ignored.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from agents.train import ALGO_DEFAULTS, algo_class, check_choice
+from formation_env.cli import UsageError, read_json_object
+from formation_env.core import ACTION_LAYERS
+from formation_env.errors import FormationEnvError
 from formation_env.sb3 import make_vec_env
 
 __all__ = ["BASELINES", "TEST_SEED0", "Method", "load_method", "rollout"]
@@ -42,22 +45,37 @@ class Method:
 
 
 def load_method(spec: str, name: str | None = None) -> Method:
-    """A baseline name or the path of an SB3 zip with its ``.json`` sidecar."""
+    """A baseline name or the path of an SB3 zip with its ``.json`` sidecar. UsageError if
+    the file or its sidecar is missing, malformed or names an unknown algorithm or layer,
+    if SB3 cannot load the zip, or if the model's spaces do not fit its sidecar's env."""
     if spec in BASELINES:
         return Method(spec, {"action_layer": "residual", "residual_base": spec})
     path = Path(spec)
-    if not path.exists():
-        raise SystemExit(f"no policy {spec!r}: give one of {', '.join(BASELINES)} or an SB3 .zip path")
+    if not path.is_file():
+        raise UsageError(f"no policy {spec!r}: give one of {', '.join(BASELINES)} or an SB3 .zip path")
     sidecar = path.with_suffix(".json")
-    if not sidecar.exists():
-        raise SystemExit(f"{path} has no sidecar {sidecar.name} (written by formation-env train)")
-    cfg = json.loads(sidecar.read_text())["config"]
-    from stable_baselines3 import PPO, SAC
-
-    model = {"ppo": PPO, "sac": SAC}[cfg["algo"]].load(path, device="cpu")
-    kwargs: dict[str, Any] = {"action_layer": cfg["layer"]}
-    if cfg["layer"] == "residual":
-        kwargs.update(residual_base=cfg["residual_base"], residual_scale=tuple(cfg["residual_scale"]))
+    if not sidecar.is_file():
+        raise UsageError(f"{path} has no sidecar {sidecar.name} (written by formation-env train)")
+    cfg = read_json_object(sidecar, "sidecar").get("config")
+    if not isinstance(cfg, dict):
+        raise UsageError(f"sidecar {sidecar}: no \"config\" object (written by formation-env train?)")
+    try:
+        algo = check_choice("algo", cfg.get("algo"), ALGO_DEFAULTS)
+        kwargs: dict[str, Any] = {"action_layer": check_choice("layer", cfg.get("layer"), ACTION_LAYERS)}
+        if kwargs["action_layer"] == "residual":
+            kwargs.update(residual_base=cfg.get("residual_base"), residual_scale=cfg.get("residual_scale"))
+        env = make_vec_env(1, **kwargs)  # checks the settings; the spaces the model must have
+    except (FormationEnvError, TypeError, ValueError) as exc:
+        raise UsageError(f"sidecar {sidecar}: {exc}") from exc
+    try:
+        model = algo_class(algo).load(path, device="cpu")
+    except Exception as exc:  # whatever a truncated, corrupt or foreign zip makes SB3 raise
+        raise UsageError(f"cannot load policy {path} as {algo}: {type(exc).__name__}: {exc}") from exc
+    for what in ("observation_space", "action_space"):
+        want, got = getattr(env, what).shape, getattr(model, what).shape
+        if want != got:
+            raise UsageError(f"policy {path}: its {what} has shape {got}, but the {kwargs['action_layer']} "
+                             f"layer of its sidecar gives {want}")
     return Method(name or path.stem, kwargs, model)
 
 

@@ -1,34 +1,82 @@
 """Train a learned compensation layer with Stable-Baselines3.
 
     formation-env train --algo ppo --layer residual [--timesteps N] [--seed S] [--out DIR]
-                        [--config FILE.json] [--num-envs N] [--progress]
+                        [--config FILE.json] [--num-envs N] [--overwrite] [--progress]
 
 The policy is shared by the three robots (each robot one VecEnv slot, see
 formation_env.sb3). It trains on the ``train`` scenario (random trajectories and shapes,
 theta +-40 %, payloads, noise) and is evaluated periodically on a validation copy of the
 same distribution with seeds of its own; the held-out test scenarios are never used here.
-Outputs in DIR: ``best_model.zip`` (best validation return), ``final_model.zip``,
-checkpoints, TensorBoard logs (``tb/``), ``evaluations.npz`` and ``best_model.json`` (the
-sidecar: exact command, config, versions, seed).
+Outputs in DIR (a new or empty directory; ``--overwrite`` empties a used one, so two runs
+never mix): ``best_model.zip`` (best validation return; the final model if no evaluation
+ran, as its sidecar says), ``final_model.zip``, checkpoints, TensorBoard logs (``tb/``),
+``evaluations.npz``, and beside each model its sidecar JSON (exact command, config,
+versions, seed, timesteps done). Every file is written atomically. Ctrl-C stops cleanly:
+the model so far is saved as ``final_model.zip`` (sidecar ``"interrupted": true``), exit 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
-import json
+import inspect
 import platform
 import shlex
+import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["TrainConfig", "main", "train"]
+from formation_env.cli import UsageError, at_least, check_output_dir, command_parser, read_json_object
+from formation_env.errors import ConfigError, FormationEnvError
+from formation_env.files import atomic_path, atomic_write_json, finite_or_none
+from formation_env.validation import config_int, config_real
+
+__all__ = ["TrainConfig", "TrainingInterrupted", "algo_class", "check_choice", "main", "train"]
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
+LAYERS = ("compensation", "residual")
+#: TrainConfig's integer fields and their minimum (checkpoints 0: none).
+_COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
+           "checkpoints": 0, "torch_threads": 1}
+#: SB3 arguments train() sets itself (from the config's own fields, or fixed).
+_SET_BY_TRAIN = frozenset({"policy", "env", "seed", "device", "verbose", "tensorboard_log",
+                           "_init_setup_model"})
+
+
+def check_choice(name: str, value: object, known: Collection[str]) -> str:
+    """``value`` if it is one of ``known``, else ConfigError naming ``name``."""
+    if not isinstance(value, str) or value not in known:
+        raise ConfigError(f"unknown {name} {value!r}; known: {', '.join(known)}")
+    return value
+
+
+def algo_class(algo: str) -> type:
+    """The SB3 class of ``algo`` (a key of ALGO_DEFAULTS)."""
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[check_choice("algo", algo, ALGO_DEFAULTS)]
+
+
+def _check_keywords(label: str, given: dict[str, Any], func: Callable, owner: str,
+                    reserved: Collection[str] = ()) -> None:
+    """ConfigError unless every key of ``given`` is a keyword argument of ``func``."""
+    params = inspect.signature(func).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return  # takes anything
+    known = [n for n in params if n != "self" and n not in reserved]
+    taken = sorted(set(given) & set(reserved))
+    if taken:
+        raise ConfigError(f"{label}: {', '.join(taken)} set by formation-env train, not here")
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ConfigError(f"{label}: {owner} has no argument(s) {', '.join(unknown)}; "
+                          f"known: {', '.join(known)}")
 
 
 @dataclass
@@ -45,7 +93,7 @@ class TrainConfig:
     residual_scale: tuple[float, float] = (0.2, 0.5)
     eval_every: int = 100_000  # slot steps
     eval_episodes: int = 8  # formations per evaluation
-    checkpoints: int = 4
+    checkpoints: int = 4  # evenly spaced over the run; 0: none
     torch_threads: int = 1
     # RewardWeights overrides. Default: velocity tracking weighted 1.0 (not the env's 0.1):
     # the compensation layer's job is tracking v_d, and with 0.1 a 3M-step residual run
@@ -61,6 +109,44 @@ class TrainConfig:
         if self.layer == "residual":
             kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
         return kw
+
+    def validated(self) -> TrainConfig:
+        """This config with its counts as ints, or ConfigError naming the first field of a
+        wrong type or out of range (unknown reward keys and SB3 arguments included)."""
+        from formation_env.core import RESIDUAL_BASES, RewardWeights
+        from formation_env.scenarios import SCENARIOS
+
+        for name, known in (("algo", ALGO_DEFAULTS), ("layer", LAYERS), ("scenario", SCENARIOS),
+                            ("residual_base", RESIDUAL_BASES)):
+            check_choice(name, getattr(self, name), known)
+        counts = {name: config_int(getattr(self, name), name, low=low) for name, low in _COUNTS.items()}
+        if counts["seed"] >= 2**32:  # SB3 seeds numpy's global generator with it
+            raise ConfigError(f"seed must be < 2**32, got {self.seed}")
+        scale = self.residual_scale
+        if not isinstance(scale, (list, tuple)) or len(scale) != 2:
+            raise ConfigError(f"residual_scale must be 2 numbers [m/s, rad/s], got {scale!r}")
+        scale = tuple(config_real(v, f"residual_scale[{i}]", low=0.0, strict=True)
+                      for i, v in enumerate(scale))
+        weights = [f.name for f in dataclasses.fields(RewardWeights)]
+        if not isinstance(self.reward, dict):
+            raise ConfigError(f"reward must be an object of RewardWeights fields ({', '.join(weights)}), "
+                              f"got {type(self.reward).__name__} {self.reward!r}")
+        unknown = sorted(set(self.reward) - set(weights))
+        if unknown:
+            raise ConfigError(f"unknown reward key(s) {', '.join(unknown)}; known: {', '.join(weights)}")
+        reward = {k: config_real(v, f"reward.{k}", low=0.0) for k, v in self.reward.items()}
+        cls = algo_class(self.algo)
+        if not isinstance(self.algo_kwargs, dict):
+            raise ConfigError(f"algo_kwargs must be an object of {cls.__name__} arguments, "
+                              f"got {type(self.algo_kwargs).__name__} {self.algo_kwargs!r}")
+        _check_keywords("algo_kwargs", self.algo_kwargs, cls.__init__, cls.__name__, _SET_BY_TRAIN)
+        policy_kwargs = self.algo_kwargs.get("policy_kwargs", {})
+        if not isinstance(policy_kwargs, dict):
+            raise ConfigError(f"algo_kwargs.policy_kwargs must be an object, got {policy_kwargs!r}")
+        policy = cls.policy_aliases["MlpPolicy"]
+        _check_keywords("algo_kwargs.policy_kwargs", policy_kwargs, policy.__init__, policy.__name__,
+                        ("observation_space", "action_space", "lr_schedule"))
+        return dataclasses.replace(self, residual_scale=scale, reward=reward, **counts)
 
 
 #: Defaults per algorithm. PPO: a small initial std (log_std -1, std 0.37 of the action
@@ -97,83 +183,211 @@ def _versions() -> dict[str, str]:
 
 
 def sidecar(cfg: TrainConfig, command: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The record written beside a model: command, config, versions, seed (and ``extra``)."""
     return {"command": "formation-env train " + shlex.join(command), "config": dataclasses.asdict(cfg),
             "versions": _versions(), "seed": cfg.seed, **(extra or {})}
 
 
-def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progress: bool = False) -> Path:
-    """Run one training; returns the path of the best model zip."""
-    import torch
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`train`; the model so far was saved as ``final`` (with its sidecar)."""
+
+    def __init__(self, final: Path, timesteps: int) -> None:
+        super().__init__(f"interrupted after {timesteps} timesteps; final model saved to {final}")
+        self.final, self.timesteps = final, timesteps
+
+
+def save_model(model: Any, path: Path) -> None:
+    """``model.save(path)`` atomically."""
+    with atomic_path(path) as tmp:
+        model.save(tmp)
+
+
+def _check_run_dir(out: Path, overwrite: bool) -> None:
+    """UsageError unless ``out`` can be a fresh run directory (with ``overwrite``: emptied)."""
+    check_output_dir(out, "--out")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if not overwrite:
+        raise UsageError(f"--out {out} is not empty; pass --overwrite to delete its contents first, "
+                         "or choose another directory (two runs' models, checkpoints and logs would mix)")
+    target, here = out.resolve(), Path.cwd().resolve()
+    if target == Path.home().resolve() or target in (here, *here.parents):
+        raise UsageError(f"--overwrite would empty {out}: the current directory, a parent of it or "
+                         "the home directory; give the run its own directory")
+
+
+def _empty_run_dir(out: Path, overwrite: bool) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for child in out.iterdir() if overwrite else ():
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child)
+        else:
+            child.unlink()
+
+
+def _monitored(venv: Any) -> Any:
+    """``venv`` with SB3's episode statistics: a VecMonitor unless it reports them itself
+    (then a VecMonitor would only warn that it overwrites them)."""
+    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import VecMonitor
+
+    return venv if venv.env_is_wrapped(Monitor)[0] else VecMonitor(venv)
+
+
+def _callbacks(cfg: TrainConfig, eval_env: Any, out: Path, slots: int) -> list:
+    """An EvalCallback and checkpoints, both writing their files atomically."""
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+    class Evaluation(EvalCallback):
+        """EvalCallback that saves best_model.zip and evaluations.npz atomically (SB3's own
+        saves write in place: a Ctrl-C there would leave a truncated zip)."""
+
+        def __init__(self) -> None:
+            super().__init__(eval_env, n_eval_episodes=3 * cfg.eval_episodes,
+                             eval_freq=max(1, cfg.eval_every // slots), log_path=str(out),
+                             deterministic=True, verbose=0)
+            self.best_saved: tuple[float, int] | None = None  # (mean return, timesteps) of best_model.zip
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.eval_freq:
+                return super()._on_step()
+            best = self.best_mean_reward
+            with atomic_path(out / "evaluations.npz") as tmp:
+                self.log_path = str(tmp)  # where SB3's np.savez writes (the name ends in .npz)
+                go_on = super()._on_step()
+            if self.best_mean_reward > best:
+                save_model(self.model, out / "best_model.zip")
+                self.best_saved = (self.best_mean_reward, self.num_timesteps)
+            return go_on
+
+    class Checkpoints(BaseCallback):
+        """CheckpointCallback's files (PREFIX_N_steps.zip), written atomically."""
+
+        def __init__(self, every: int) -> None:
+            super().__init__()
+            self.every = every
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.every == 0:
+                (out / "checkpoints").mkdir(exist_ok=True)
+                name = f"{cfg.algo}_{cfg.layer}_{self.num_timesteps}_steps.zip"
+                save_model(self.model, out / "checkpoints" / name)
+            return True
+
+    callbacks: list = [Evaluation()]
+    if cfg.checkpoints:
+        callbacks.append(Checkpoints(max(1, cfg.timesteps // cfg.checkpoints // slots)))
+    return callbacks
+
+
+def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progress: bool = False,
+          overwrite: bool = False) -> Path:
+    """Run one training; returns the path of the best model zip.
+
+    The config (types, ranges, SB3 arguments), the env settings, the algorithm's arguments
+    and ``out`` (new or empty; with ``overwrite`` emptied) are all checked before anything
+    is written: ConfigError / UsageError. On Ctrl-C the model so far is saved with its
+    sidecar and :class:`TrainingInterrupted` raised.
+    """
+    import torch
 
     from formation_env.sb3 import make_vec_env
 
-    if cfg.algo not in ALGO_DEFAULTS:
-        raise SystemExit(f"unknown --algo {cfg.algo!r}; known: {', '.join(ALGO_DEFAULTS)}")
-    if cfg.layer not in ("compensation", "residual"):
-        raise SystemExit(f"unknown --layer {cfg.layer!r}; known: compensation, residual")
-    torch.set_num_threads(cfg.torch_threads)
-    out.mkdir(parents=True, exist_ok=True)
-    venv = VecMonitor(make_vec_env(cfg.num_envs, **cfg.env_kwargs()))
-    # the same validation episodes at every evaluation: the best model is picked by policy,
-    # not by how hard that evaluation's random episodes happened to be
-    eval_env = VecMonitor(make_vec_env(cfg.eval_episodes, eval_seed=VALIDATION_SEED, **cfg.env_kwargs()))
+    cfg = cfg.validated()
+    _check_run_dir(out, overwrite)
+    try:
+        venv = _monitored(make_vec_env(cfg.num_envs, **cfg.env_kwargs()))
+        # the same validation episodes at every evaluation: the best model is picked by
+        # policy, not by how hard that evaluation's random episodes happened to be
+        eval_env = _monitored(make_vec_env(cfg.eval_episodes, eval_seed=VALIDATION_SEED, **cfg.env_kwargs()))
+    except (FormationEnvError, ValueError) as exc:
+        raise ConfigError(f"env settings rejected: {exc}") from exc
     kwargs = {**ALGO_DEFAULTS[cfg.algo], **cfg.algo_kwargs}
-    algo = {"ppo": PPO, "sac": SAC}[cfg.algo]
-    model = algo("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0,
-                 tensorboard_log=str(out / "tb"), **kwargs)
-    slots = venv.num_envs
-    callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=3 * cfg.eval_episodes,
-                     eval_freq=max(1, cfg.eval_every // slots), best_model_save_path=str(out),
-                     log_path=str(out), deterministic=True, verbose=0),
-        CheckpointCallback(save_freq=max(1, cfg.timesteps // max(cfg.checkpoints, 1) // slots),
-                           save_path=str(out / "checkpoints"), name_prefix=f"{cfg.algo}_{cfg.layer}"),
-    ]
+    cls = algo_class(cfg.algo)
+    torch.set_num_threads(cfg.torch_threads)
+    try:  # SB3 checks values (types, batch sizes) here; nothing is written before learn()
+        # a copy: SB3 edits policy_kwargs in place (SAC adds use_sde), which would change
+        # ALGO_DEFAULTS for the next run and the record below
+        model = cls("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0,
+                    tensorboard_log=str(out / "tb"), **copy.deepcopy(kwargs))
+    except (TypeError, ValueError, AssertionError) as exc:
+        raise ConfigError(f"algo_kwargs rejected by {cls.__name__}: {type(exc).__name__}: {exc}") from exc
+    _empty_run_dir(out, overwrite)
+    callbacks = _callbacks(cfg, eval_env, out, venv.num_envs)
     start = time.perf_counter()
-    model.learn(cfg.timesteps, callback=callbacks, progress_bar=progress,
-                tb_log_name=f"{cfg.algo}_{cfg.layer}")
+    interrupted = False
+    try:
+        model.learn(cfg.timesteps, callback=callbacks, progress_bar=progress,
+                    tb_log_name=f"{cfg.algo}_{cfg.layer}")
+    except KeyboardInterrupt:
+        interrupted = True  # keep what was learnt: saved below, then re-raised
     minutes = (time.perf_counter() - start) / 60
-    model.save(out / "final_model.zip")
-    best = out / "best_model.zip"
-    if not best.exists():
-        model.save(best)
+    final, best = out / "final_model.zip", out / "best_model.zip"
+    save_model(model, final)
+    evaluation = callbacks[0]
+    if evaluation.best_saved is None:  # deliberately, into the fresh directory, and said so
+        save_model(model, best)
+        ran = "no evaluation ran" if not evaluation.evaluations_timesteps else "no finite evaluation return"
+        best_reward, source = None, f"final ({ran})"
+    else:
+        best_reward, steps = evaluation.best_saved
+        source = f"evaluation at {steps} timesteps"
     meta = sidecar(cfg, command or [], {
         "train_minutes": round(minutes, 2),
-        "best_mean_reward": float(callbacks[0].best_mean_reward),
+        "timesteps_done": int(model.num_timesteps),
+        "interrupted": interrupted,
+        "evaluations": len(evaluation.evaluations_timesteps),
+        "best_mean_reward": finite_or_none(best_reward),
+        "best_model_source": source,
         # the defaults as they were for this run, so the record survives a change of defaults
         "resolved": {"algo_kwargs": kwargs,
                      "reward": dataclasses.asdict(cfg.env_kwargs()["reward"])},
     })
-    (out / "best_model.json").write_text(json.dumps(meta, indent=2))
+    for path in (final, best):
+        atomic_write_json(path.with_suffix(".json"), meta)
+    if interrupted:
+        raise TrainingInterrupted(final, int(model.num_timesteps))
     return best
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    p = argparse.ArgumentParser(prog="formation-env train", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=sorted(ALGO_DEFAULTS), default=None)
-    p.add_argument("--layer", choices=["compensation", "residual"], default=None)
-    p.add_argument("--timesteps", type=int, default=None, help="robot-slot steps")
-    p.add_argument("--num-envs", type=int, default=None, help="formations per VecEnv")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--config", type=Path, default=None, help="JSON file of TrainConfig fields")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/ALGO_LAYER_sSEED)")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    d = TrainConfig()
+    p = command_parser("formation-env train", __doc__.split("\n")[0])
+    from_config = "(default: the --config value, else {})"
+    p.add_argument("--algo", choices=sorted(ALGO_DEFAULTS), default=argparse.SUPPRESS,
+                   help=from_config.format(d.algo))
+    p.add_argument("--layer", choices=LAYERS, default=argparse.SUPPRESS, help=from_config.format(d.layer))
+    p.add_argument("--timesteps", type=at_least(1), default=argparse.SUPPRESS,
+                   help="robot-slot steps " + from_config.format(d.timesteps))
+    p.add_argument("--num-envs", type=at_least(1), default=argparse.SUPPRESS,
+                   help="formations per VecEnv " + from_config.format(d.num_envs))
+    p.add_argument("--seed", type=at_least(0, below=2**32), default=argparse.SUPPRESS,
+                   help=from_config.format(d.seed))
+    p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
+                   help="JSON object of TrainConfig fields (default: none)")
+    p.add_argument("--out", type=Path, default=argparse.SUPPRESS,
+                   help="output directory, new or empty (default: runs/ALGO_LAYER_sSEED)")
+    p.add_argument("--overwrite", action="store_true", help="delete the contents of a non-empty --out first")
     p.add_argument("--progress", action="store_true", help="show a progress bar (tqdm, rich)")
     args = p.parse_args(argv)
-    cfg = TrainConfig()
-    if args.config:
-        data = json.loads(args.config.read_text())
-        unknown = set(data) - {f.name for f in dataclasses.fields(TrainConfig)}
-        if unknown:
-            raise SystemExit(f"unknown config key(s) {sorted(unknown)} in {args.config}")
-        cfg = dataclasses.replace(cfg, **data)
-    for name in ("algo", "layer", "timesteps", "num_envs", "seed"):
-        if getattr(args, name) is not None:
-            cfg = dataclasses.replace(cfg, **{name: getattr(args, name)})
-    out = args.out or Path("runs") / f"{cfg.algo}_{cfg.layer}_s{cfg.seed}"
-    best = train(cfg, out, argv, progress=args.progress)
+    config = getattr(args, "config", None)
+    data = read_json_object(config, "--config") if config else {}
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(TrainConfig)})
+    if unknown:
+        raise UsageError(f"--config {config}: unknown key(s) {', '.join(unknown)}")
+    flags = ("algo", "layer", "timesteps", "num_envs", "seed")
+    overrides = {n: getattr(args, n) for n in flags if hasattr(args, n)}
+    try:
+        cfg = TrainConfig(**{**data, **overrides}).validated()
+    except ConfigError as exc:  # argparse checked the flags and the defaults are valid: the file is at fault
+        raise UsageError(f"--config {config}: {exc}" if config else str(exc)) from exc
+    out = getattr(args, "out", None) or Path("runs") / f"{cfg.algo}_{cfg.layer}_s{cfg.seed}"
+    try:
+        best = train(cfg, out, argv, progress=args.progress, overwrite=args.overwrite)
+    except TrainingInterrupted as stop:
+        print(f"formation-env train: interrupted after {stop.timesteps} of {cfg.timesteps} timesteps; final "
+              f"model saved to {stop.final} (sidecar {stop.final.with_suffix('.json')})", file=sys.stderr)
+        return 130
     print(f"best model: {best} (sidecar {best.with_suffix('.json')})")
     return 0

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from formation_env.files import atomic_path
+
 __all__ = ["write_fig3"]
 
 _LABELS = {"none": "without dynamic compensation", "fixed": "with fixed dynamic compensation",
@@ -66,12 +68,14 @@ def write_fig3(runs: dict, out: Path) -> list[Path]:
         _trajectory(ax, run)
         ax.set_title(f"({lt}) Trajectory followed {_LABELS[method]}", fontsize=10)
         paths.append(out / f"fig3{lt}_trajectory_{method}.png")
-        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        with atomic_path(paths[-1]) as tmp:  # a failure never leaves a truncated PNG
+            fig.savefig(tmp, dpi=120, bbox_inches="tight")
         plt.close(fig)
         fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
         _errors(axes, run)
         fig.suptitle(f"({le}) Formation errors {_LABELS[method]}", fontsize=10)
         paths.append(out / f"fig3{le}_errors_{method}.png")
-        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        with atomic_path(paths[-1]) as tmp:  # a failure never leaves a truncated PNG
+            fig.savefig(tmp, dpi=120, bbox_inches="tight")
         plt.close(fig)
     return paths

@@ -10,7 +10,6 @@ estimates. All configuration lives in :class:`baselines.paper_config.PaperSettin
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from baselines.metrics import performance_indexes
 from baselines.multilayer import MultiLayerController
 from baselines.paper_config import PAPER_TABLE_I, PaperSettings
 from formation_env import geometry
+from formation_env.files import atomic_write_text, strict_json
 from formation_env.planning import paper_plan
 from formation_env.robots import ActuatorLimits, RobotParams
 from formation_env.simulator import BatchSimulator
@@ -171,15 +171,19 @@ def to_json(runs: dict[str, Run], s: PaperSettings, sweep_rows: list | None = No
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
+    from formation_env.cli import check_output_dir, check_output_file, command_parser
 
-    p = argparse.ArgumentParser(prog="formation-env reproduce", description=__doc__.split("\n")[0])
+    p = command_parser("formation-env reproduce", __doc__.split("\n")[0])
     p.add_argument("--out", type=Path, default=Path("out/reproduce"), help="directory for the PNGs")
     p.add_argument("--json", type=Path, default=None, help="write Table I, paper values, settings")
     p.add_argument("--sweep", action="store_true", help="sensitivity to kappa and estimate error")
     p.add_argument("--tune", action="store_true", help="re-run the kappa tuning (compensation off)")
-    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     args = p.parse_args(argv)
+    if not args.no_figures:  # the outputs are checked before the simulations run
+        check_output_dir(args.out, "--out")
+    if args.json:
+        check_output_file(args.json, "--json")
     s = PaperSettings()
     runs = run_paper(s)
     print("Table I (IAE = sum Ts ||e||, ITAE = sum t Ts ||e||; P = (xF, yF, psiF), S = (pF, qF, betaF))")
@@ -203,13 +207,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"fixed<none {'yes' if r['fixed_beats_none'] else 'no '}  "
                   f"adaptive<fixed {'yes' if r['adaptive_beats_fixed'] else 'no'}")
         print(f"  paper ordering holds in {sum(r['ordering_holds'] for r in rows)}/{len(rows)} settings")
+    text = strict_json(to_json(runs, s, rows)) if args.json else None  # fails before any write
     if not args.no_figures:
         from baselines.figures import write_fig3
 
         paths = write_fig3(runs, args.out)
         print("figures:", ", ".join(str(p) for p in paths))
-    if args.json:
+    if text is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(to_json(runs, s, rows), indent=2, default=float))
+        atomic_write_text(args.json, text)
         print("json:", args.json)
     return 0
