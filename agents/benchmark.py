@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from agents.evaluation import BASELINES, METRICS, TEST_SEED0, load_method, rollout
+from agents.plots import benchmark_figures
 from agents.stats import mean_ci95, worst_fraction_mean
 from formation_env.cli import at_least, check_output_dir, check_output_file, command_parser
-from formation_env.files import atomic_path, atomic_write_text, strict_json
+from formation_env.files import atomic_write_text, strict_json
 from formation_env.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.scenarios import get_scenario
 from formation_env.validation import config_int
@@ -74,7 +75,7 @@ def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int =
             rows.append(summarise(name, sc, runs))
             per_seed[(name, sc)] = runs
             if sc == "paper":
-                paths[name] = (runs["path"], runs["desired"], runs["q_err"])
+                paths[name] = runs["run"]
     if reference in methods:
         for row in rows:
             ref = per_seed[(reference, row["scenario"])]
@@ -114,65 +115,6 @@ def csv_text(rows: list[dict]) -> str:
     return f.getvalue()
 
 
-def _save(fig, path: Path) -> None:
-    """Write ``fig`` as a PNG atomically and close it."""
-    import matplotlib.pyplot as plt
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def plots(rows: list[dict], paths: dict, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    lookup = {(r["method"], r["scenario"]): r for r in rows}
-    files = []
-    for m in (*TABLE_METRICS, "RMSE_P", "effort"):
-        fig, ax = plt.subplots(figsize=(10, 4))
-        width = 0.8 / len(methods)
-        for i, meth in enumerate(methods):
-            means = [lookup[(meth, s)][m]["mean"] for s in scenarios]
-            cis = [lookup[(meth, s)][m]["ci95"] for s in scenarios]
-            ax.bar(np.arange(len(scenarios)) + i * width, means, width, yerr=cis, capsize=2, label=meth)
-        ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2, scenarios)
-        ax.set_ylabel(m)
-        ax.set_title(f"{m}: mean and 95 % CI over seeds (lower is better)")
-        ax.legend(fontsize=8)
-        ax.grid(axis="y", alpha=0.3)
-        files.append(out / f"bar_{m}.png")
-        _save(fig, files[-1])
-    fig, axes = plt.subplots(1, len(paths), figsize=(4 * len(paths), 3.5), sharey=True)
-    for ax, (meth, (path, desired, _)) in zip(np.atleast_1d(axes), paths.items(), strict=True):
-        ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=2, label="desired")
-        ax.plot(path[:, 0], path[:, 1], lw=1, label="centroid")
-        ax.set_title(meth, fontsize=9)
-        ax.set_aspect("equal")
-    np.atleast_1d(axes)[0].legend(fontsize=7)
-    files.append(out / "trajectories_paper.png")
-    _save(fig, files[-1])
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
-    for meth, (_, _, err) in paths.items():
-        t = 0.1 * np.arange(len(err))
-        axes[0].plot(t, np.linalg.norm(err[:, :3], axis=1), lw=1, label=meth)
-        axes[1].plot(t, np.linalg.norm(err[:, 3:], axis=1), lw=1, label=meth)
-    axes[0].set_ylabel("||e_P||")
-    axes[1].set_ylabel("||e_S||")
-    axes[1].set_xlabel("t [s]")
-    axes[0].set_title("paper scenario: formation pose and shape error norms", fontsize=10)
-    axes[0].legend(fontsize=8, ncol=5)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    files.append(out / "errors_paper.png")
-    _save(fig, files[-1])
-    return files
-
-
 def _report(rows: list[dict], paths: dict, out: Path, json_path: Path | None, figures: bool) -> None:
     """Print the table; write benchmark.md/.csv (and figures) in ``out``, the JSON to
     ``json_path``: each file atomically, all serialised before the first is written."""
@@ -185,7 +127,7 @@ def _report(rows: list[dict], paths: dict, out: Path, json_path: Path | None, fi
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, text)
     if figures:
-        print("figures:", ", ".join(str(p) for p in plots(rows, paths, out)))
+        print("figures:", ", ".join(str(p) for p in benchmark_figures(rows, paths, out)))
     if json_path:
         print("json:", json_path)
 

@@ -84,8 +84,9 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     """Per-seed metrics (arrays (num_seeds,)) of one method on one scenario.
 
     Returns METRICS arrays, ``failure`` (bool array: collision or divergence), and with
-    ``record`` the centroid path of formation 0 (``path``: (K, 2)), its desired one and its
-    formation errors (``q_err``: (K, 6)).
+    ``record`` the first episode of formation 0 as ``run``: a
+    :class:`baselines.reproduce.Run` (t, q, q_des, q_err, robot positions, v, v_ref; the
+    measured signals), which :mod:`baselines.figures` draws as the paper's Fig. 3.
     """
     venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
     venv.seed(seed0)
@@ -94,13 +95,16 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     done_once = np.zeros(n, bool)
     out: dict[str, np.ndarray] = {m: np.zeros(n) for m in METRICS}
     failure = np.zeros(n, bool)
-    path, desired, errors = [], [], []
+    trace: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "q_des", "q_err", "pose", "velocity",
+                                                          "v_ref")}
     while not done_once.all():
         if record and not done_once[0]:
-            path.append(venv.core.signals["q"][0, :2].copy())
-            desired.append(venv.core.signals["q_des"][0, :2].copy())
-            errors.append(venv.core.signals["q_err"][0].copy())
+            s = venv.core.signals
+            for key, values in trace.items():
+                values.append(np.array(s[key][0]))
         obs, _, dones, infos = venv.step(method.act(obs))
+        if record and not done_once[0]:
+            trace["v_ref"][-1] = np.array(venv.core.signals["v_ref"][0])  # what this step applied
         for k in np.flatnonzero(dones[::3] & ~done_once):
             info = infos[3 * k]
             for m in METRICS:
@@ -109,6 +113,10 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
             done_once[k] = True
     result: dict[str, Any] = {**out, "failure": failure}
     if record:
-        result["path"], result["desired"] = np.array(path), np.array(desired)
-        result["q_err"] = np.array(errors)
+        from baselines.reproduce import Run
+
+        series = {k: np.array(v) for k, v in trace.items()}
+        result["run"] = Run(method.name, series["t"], series["q"], series["q_des"], series["q_err"],
+                            series["pose"][:, :, :2].reshape(-1, 6), series["velocity"], series["v_ref"],
+                            None, {m: float(out[m][0]) for m in METRICS})
     return result

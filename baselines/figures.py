@@ -9,13 +9,16 @@ import numpy as np
 
 from formation_env.files import atomic_path
 
-__all__ = ["write_fig3"]
+__all__ = ["error_panels", "save", "trajectory_panel", "write_episode", "write_fig3"]
 
 _LABELS = {"none": "without dynamic compensation", "fixed": "with fixed dynamic compensation",
            "adaptive": "with adaptive dynamic compensation"}
 
 
-def _trajectory(ax, run, every: float = 6.0) -> None:
+def trajectory_panel(ax, run, every: float = 6.0, legend: bool = True) -> None:
+    """Fig. 3 (a, c): the desired centroid path, the robots' paths, and every ``every``
+    seconds the desired formation (shaded) and the actual one (dashed) of ``run`` (a
+    :class:`baselines.reproduce.Run`)."""
     from formation_env import geometry
 
     x_des = geometry.inverse(run.q_des, check=False)
@@ -29,13 +32,17 @@ def _trajectory(ax, run, every: float = 6.0) -> None:
         ax.fill(d[:, 0], d[:, 1], color="0.75", alpha=0.6, lw=0)
         a = np.vstack([run.positions[k].reshape(3, 2), run.positions[k, :2]])
         ax.plot(a[:, 0], a[:, 1], "k--", lw=0.8)
+    ax.fill([], [], color="0.75", alpha=0.6, label="desired formation")
+    ax.plot([], [], "k--", lw=0.8, label="actual formation")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right", fontsize=7)
+    if legend:  # outside the axes: the paths fill them
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
 
 
-def _errors(axes, run) -> None:
+def error_panels(axes, run) -> None:
+    """Fig. 3 (b, d): the pose and the shape errors of ``run`` over time, one panel each."""
     names = [("x_F", "m"), ("y_F", "m"), ("psi_F", "rad"), ("p_F", "m"), ("q_F", "m"), ("beta_F", "rad")]
     for j, (n, unit) in enumerate(names):
         ax = axes[0] if j < 3 else axes[1]
@@ -43,39 +50,53 @@ def _errors(axes, run) -> None:
     for ax, title in zip(axes, ("pose errors", "shape errors"), strict=True):
         ax.axhline(0, color="0.5", lw=0.5)
         ax.set_title(title, fontsize=9)
-        ax.legend(fontsize=7, ncol=3)
+        ax.legend(fontsize=7, ncol=3, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
         ax.grid(alpha=0.3)
     axes[1].set_xlabel("t [s]")
 
 
-def write_fig3(runs: dict, out: Path) -> list[Path]:
-    """Write fig3a/c (trajectories) and fig3b/d (errors) for 'none' and 'adaptive', plus
-    the same two panels for 'fixed' (not in the paper), as PNGs in ``out``."""
+def save(fig, path: Path, dpi: int = 120) -> Path:
+    """Write ``fig`` as a PNG at ``path`` atomically (never a truncated file) and close it."""
+    import matplotlib.pyplot as plt
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_episode(run, label: str, trajectory_png: Path, errors_png: Path,
+                  letters: tuple[str, str] = ("", "")) -> list[Path]:
+    """The two Fig. 3 figures of one episode (a :class:`baselines.reproduce.Run`): the
+    trajectory with desired (shaded) and actual (dashed) triangles, and the pose and shape
+    errors, titled with ``label``; ``letters`` prefix the titles as the paper's "(a)"."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    for path in (trajectory_png, errors_png):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    lt, le = (f"({x}) " if x else "" for x in letters)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    trajectory_panel(ax, run)
+    ax.set_title(f"{lt}Trajectory followed {label}", fontsize=10)
+    paths = [save(fig, Path(trajectory_png))]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    error_panels(axes, run)
+    fig.suptitle(f"{le}Formation errors {label}", fontsize=10)
+    paths.append(save(fig, Path(errors_png)))
+    return paths
+
+
+def write_fig3(runs: dict, out: Path) -> list[Path]:
+    """Write fig3a/c (trajectories) and fig3b/d (errors) for 'none' and 'adaptive', plus
+    the same two panels for 'fixed' (not in the paper), as PNGs in ``out``."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
     letters = {"none": ("a", "b"), "adaptive": ("c", "d"), "fixed": ("e", "f")}
     for method, (lt, le) in letters.items():
-        if method not in runs:
-            continue
-        run = runs[method]
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        _trajectory(ax, run)
-        ax.set_title(f"({lt}) Trajectory followed {_LABELS[method]}", fontsize=10)
-        paths.append(out / f"fig3{lt}_trajectory_{method}.png")
-        with atomic_path(paths[-1]) as tmp:  # a failure never leaves a truncated PNG
-            fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-        _errors(axes, run)
-        fig.suptitle(f"({le}) Formation errors {_LABELS[method]}", fontsize=10)
-        paths.append(out / f"fig3{le}_errors_{method}.png")
-        with atomic_path(paths[-1]) as tmp:  # a failure never leaves a truncated PNG
-            fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        plt.close(fig)
+        if method in runs:
+            paths += write_episode(runs[method], _LABELS[method], out / f"fig3{lt}_trajectory_{method}.png",
+                                   out / f"fig3{le}_errors_{method}.png", (lt, le))
     return paths

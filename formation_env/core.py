@@ -436,13 +436,15 @@ class FormationCore:
     def signals(self) -> dict[str, np.ndarray]:
         """The layers' signals at the last observation (views of the kernel's buffers, valid
         until the next step): t (N,), measured pose (N, 3, 3) and velocity (N, 3, 2), q,
-        q_des, q_des_dot, q_err (N, 6), degenerate (N,); compensation and residual layers:
-        v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline compensator's)."""
+        q_des, q_des_dot, q_err (N, 6), degenerate (N,), v_ref (N, 3, 2) the references of
+        the last step (after a reset: those of the episode before); compensation and residual
+        layers: v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline's)."""
         if self._plans is None:
             return {}
-        pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, _, _ = self._buf
+        pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, v_ref, _ = self._buf
         s = {"t": self.sim.t, "pose": pose, "velocity": vel, "q": q, "q_des": q_des,
-             "q_des_dot": q_des_dot, "q_err": q_err, "degenerate": self._flags[:, 4]}
+             "q_des_dot": q_des_dot, "q_err": q_err, "degenerate": self._flags[:, 4],
+             "v_ref": v_ref}
         if self.action_layer != "velocity":
             s.update(v_d=v_d, v_d_dot=v_d_dot, v_err=v_err)
         if self.action_layer == "residual":

@@ -1,0 +1,81 @@
+"""The benchmark's figures: per-metric bars over scenarios, the paper scenario's
+trajectories (the paper's Fig. 3 panels, one per method) and error norms. matplotlib is
+imported here only; every PNG is written atomically (baselines.figures.save)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from baselines.figures import save, trajectory_panel
+
+__all__ = ["METRIC_LABELS", "benchmark_figures"]
+
+#: What each plotted metric is (y-axis labels): Table I's indexes, RMSE, and the effort.
+METRIC_LABELS = {
+    "IAE_P": "IAE_P = sum Ts ||e_P||",
+    "IAE_S": "IAE_S = sum Ts ||e_S||",
+    "ITAE_P": "ITAE_P = sum t Ts ||e_P||",
+    "ITAE_S": "ITAE_S = sum t Ts ||e_S||",
+    "RMSE_P": "RMSE_P = sqrt(mean ||e_P||^2)",
+    "effort": "effort = sum Ts mean_i ||v_ref,i||^2\n[(m/s)^2 s + (rad/s)^2 s]",
+}
+
+
+def benchmark_figures(rows: list[dict], runs: dict, out: Path) -> list[Path]:
+    """bar_<metric>.png for every metric of METRIC_LABELS; with ``runs`` (method -> the
+    paper scenario's recorded episode, a baselines.reproduce.Run) trajectories_paper.png and
+    errors_paper.png. Returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    lookup = {(r["method"], r["scenario"]): r for r in rows}
+    files = []
+    width = 0.8 / len(methods)
+    for m, label in METRIC_LABELS.items():
+        fig, ax = plt.subplots(figsize=(10, 4))
+        for i, meth in enumerate(methods):
+            means = [lookup[(meth, s)][m]["mean"] for s in scenarios]
+            cis = [lookup[(meth, s)][m]["ci95"] for s in scenarios]
+            ax.bar(np.arange(len(scenarios)) + i * width, means, width, yerr=cis, capsize=2, label=meth)
+        ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2, scenarios)
+        ax.set_ylabel(label, fontsize=8)
+        ax.set_title(f"{m}: mean and 95 % interval over seeds (lower is better)", fontsize=10)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+        ax.grid(axis="y", alpha=0.3)
+        files.append(save(fig, out / f"bar_{m}.png", dpi=110))
+    if not runs:
+        return files
+    cols = min(len(runs), 2)
+    rows_ = -(-len(runs) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(6.2 * cols, 3.4 * rows_), squeeze=False)
+    for ax, (meth, run) in zip(axes.flat, runs.items(), strict=False):  # spare axes are hidden
+        trajectory_panel(ax, run, legend=False)
+        ax.set_title(f"{meth}: IAE_P {run.metrics['IAE_P']:.2f}, IAE_S {run.metrics['IAE_S']:.2f}",
+                     fontsize=9)
+    for ax in list(axes.flat)[len(runs):]:
+        ax.set_axis_off()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.suptitle("paper scenario: desired formations shaded, actual ones dashed, every 6 s", fontsize=10)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.97))
+    files.append(save(fig, out / "trajectories_paper.png", dpi=110))
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    for meth, run in runs.items():
+        axes[0].plot(run.t, np.linalg.norm(run.q_err[:, :3], axis=1), lw=1, label=meth)
+        axes[1].plot(run.t, np.linalg.norm(run.q_err[:, 3:], axis=1), lw=1, label=meth)
+    axes[0].set_ylabel("||e_P|| = ||(x, y, psi)_F error||", fontsize=8)
+    axes[1].set_ylabel("||e_S|| = ||(p, q, beta)_F error||", fontsize=8)
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("paper scenario: formation pose and shape error norms", fontsize=10)
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    files.append(save(fig, out / "errors_paper.png", dpi=110))
+    return files
