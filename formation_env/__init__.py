@@ -1,11 +1,14 @@
 """formation-env: three-unicycle formation control (multi-layer scheme with adaptive
 dynamic compensation) as batched simulators and RL environments.
 
-Importing this package is light: numpy and gymnasium (to register
-``formation_env/Formation-v0``); no torch, SB3, PettingZoo or numba until used.
+Importing this package is light: numpy and gymnasium (to register the Gymnasium ids of
+:data:`GYM_IDS`, listed in :mod:`formation_env.gym_env`); no torch, SB3, PettingZoo or numba
+until used.
 """
 
 from __future__ import annotations
+
+from types import MappingProxyType
 
 from formation_env import geometry
 from formation_env.errors import ConfigError, DegenerateFormationError, FormationEnvError, InputError
@@ -29,16 +32,35 @@ def env(**kwargs):
     return make(**kwargs)
 
 
+#: The registered Gymnasium ids and their FormationGymEnv arguments (what each is for:
+#: :mod:`formation_env.gym_env`). ``gymnasium.make(id, **overrides)`` takes any of its other
+#: arguments too.
+GYM_IDS: MappingProxyType[str, dict[str, str]] = MappingProxyType({
+    "formation_env/Formation-v0": {},  # the paper's Section V task, velocity layer
+    "formation_env/FormationVelocity-v0": {"scenario": "train", "action_layer": "velocity"},
+    "formation_env/FormationCompensation-v0": {"scenario": "train", "action_layer": "compensation"},
+    "formation_env/FormationResidual-v0": {"scenario": "train", "action_layer": "residual"},
+})
+#: Every id's TimeLimit: the env's own truncation, max_cycles = 60 s / Ts = 600 steps for
+#: every scenario, so the two end an episode at the same step (tested).
+MAX_EPISODE_STEPS = 600
+
+
 def _register() -> None:
+    # entry points as strings: the env module (and numba, matplotlib) load at make(), not here
     from gymnasium.envs.registration import register, registry
 
-    if "formation_env/Formation-v0" not in registry:
-        register(id="formation_env/Formation-v0", entry_point="formation_env.gym_env:FormationGymEnv")
+    for env_id, kwargs in GYM_IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="formation_env.gym_env:FormationGymEnv",
+                     max_episode_steps=MAX_EPISODE_STEPS, kwargs=dict(kwargs))
 
 
 _register()
 
 __all__ = [
+    "GYM_IDS",
+    "MAX_EPISODE_STEPS",
     "PRESETS",
     "ActuatorLimits",
     "BatchSimulator",

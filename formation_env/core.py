@@ -36,10 +36,10 @@ from formation_env import geometry
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.planning import FormationPlan, PlanTable
 from formation_env.rng import entropy_seed, formation_keys
-from formation_env.robots import RobotParams
+from formation_env.robots import RobotParams, preset_theta
 from formation_env.scenarios import Scenario, get_scenario
 from formation_env.simulator import BatchSimulator
-from formation_env.validation import config_int, config_real
+from formation_env.validation import as_finite_array, config_int, config_real
 
 __all__ = ["ACTION_LAYERS", "DEFAULT_KAPPA", "FormationCore", "RewardWeights", "make_core"]
 
@@ -92,18 +92,25 @@ class RewardWeights:
         raise ConfigError(f"reward must be a RewardWeights or a dict of weights, got {type(value).__name__}")
 
 
-def coerce_robot(value: RobotParams | str | Sequence[str] | None) -> RobotParams:
-    """RobotParams from itself, None (the Pioneer default), a preset name ("robulab10") or
-    three preset names (a heterogeneous formation)."""
+def coerce_robot(value: RobotParams | str | Sequence[str | Sequence[float]] | None) -> RobotParams:
+    """RobotParams from itself, None (the Pioneer default), a preset name ("robulab10"), or
+    one entry per robot, each a preset name or its own theta (6 values of eq. 8): a
+    heterogeneous formation such as ["pioneer2", "pioneer3dx", (0.3, 0.25, 0, 1, 0, 1)]
+    (a = 0.2 m and the Pioneer limits; build a RobotParams for other a or limits)."""
     if value is None:
         return RobotParams()
     if isinstance(value, RobotParams):
         return value
     if isinstance(value, str):
         return RobotParams.from_presets(value)
-    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
-        return RobotParams.from_presets(tuple(value))
-    raise ConfigError(f"robot must be a RobotParams, a preset name or three preset names, "
+    if isinstance(value, (list, tuple)) and len(value) == 3:
+        rows = [preset_theta(v) if isinstance(v, str) else as_finite_array(v, f"robot[{i}] theta")
+                for i, v in enumerate(value)]
+        for i, row in enumerate(rows):
+            if row.shape != (6,):
+                raise ConfigError(f"robot[{i}]: a preset name or 6 theta values, got shape {row.shape}")
+        return RobotParams(theta=np.stack(rows))
+    raise ConfigError(f"robot must be a RobotParams, a preset name or three presets / theta vectors, "
                       f"got {type(value).__name__}")
 
 

@@ -1,17 +1,39 @@
-"""Centralised Gymnasium face: one agent drives all three robots (``formation_env/Formation-v0``)."""
+"""Centralised Gymnasium face: one agent drives all three robots.
+
+Registered ids (``import formation_env`` registers them; ``formation_env.GYM_IDS``):
+
+| id | scenario | action_layer | for |
+|---|---|---|---|
+| ``formation_env/Formation-v0`` | paper | velocity | the paper's Section V task, fixed episode |
+| ``formation_env/FormationVelocity-v0`` | train | velocity | learning the whole robot command |
+| ``formation_env/FormationCompensation-v0`` | train | compensation | learning the compensation layer |
+| ``formation_env/FormationResidual-v0`` | train | residual | a residual on the adaptive compensator |
+
+``gymnasium.make(id, **kwargs)`` overrides any argument (e.g. ``residual_base="fixed"``,
+``reward={"velocity": 1.0}``). Every id has ``max_episode_steps=600`` in its spec: the
+TimeLimit that ``make`` adds ends an episode at the same step as the env's own truncation
+(``max_cycles`` = 60 s / Ts = 600), so it changes nothing, and the env's step still reports
+``episode_metrics``. With ``max_cycles`` above 600 also pass ``max_episode_steps`` (or -1,
+no TimeLimit), or the TimeLimit cuts the episode short without ``episode_metrics``.
+``gymnasium.make_vec(id, num_envs=n)`` (sync) works too; for SB3 training the batched
+:func:`formation_env.sb3.make_vec_env` is far faster.
+"""
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from formation_env import MAX_EPISODE_STEPS
 from formation_env._rendering import RenderMixin, check_render_mode
 from formation_env.core import OBS_CLIP, make_core
 from formation_env.errors import InputError, ResetNeeded
 from formation_env.rng import seed_key
+from formation_env.scenarios import get_scenario
 
 __all__ = ["FormationGymEnv"]
 
@@ -35,6 +57,7 @@ class FormationGymEnv(RenderMixin, gym.Env):
         self.core = make_core(1, "Formation-v0", scenario=scenario, action_layer=action_layer,
                               max_cycles=max_cycles, **kwargs)
         self._done = True  # no episode running until reset()
+        self._warned_limit = False
         self.render_mode = check_render_mode(render_mode)
         d = 3 * self.core.obs_dim
         self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
@@ -43,11 +66,29 @@ class FormationGymEnv(RenderMixin, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             seed_key(seed)  # our InputError, before Gymnasium's own seeding sees it
+        self._check_time_limit(options)
         super().reset(seed=seed)
         obs = self.core.reset(seed=seed, options=options)
         self._done = False
         self._reset_render()
         return obs.reshape(-1), {}
+
+    def _check_time_limit(self, options: dict | None) -> None:
+        """gymnasium.make wraps the registered ids in a TimeLimit of max_episode_steps (600
+        unless make was given another), which the env cannot see (make hands it a spec
+        without the limit). Episodes longer than 600 steps are then cut, without
+        episode_metrics: warn once, naming the fix."""
+        if self.spec is None or self._warned_limit:
+            return
+        core = self.core
+        scenario = options.get("scenario") if isinstance(options, dict) else None
+        cycles = core.max_cycles if scenario is None else core._resolve_max_cycles(
+            core._max_cycles_arg, get_scenario(scenario))
+        if cycles > MAX_EPISODE_STEPS:
+            self._warned_limit = True
+            warnings.warn(f"{self.spec.id}: episodes of max_cycles={cycles} steps are cut at "
+                          f"{MAX_EPISODE_STEPS} by gymnasium.make's TimeLimit unless make was given "
+                          f"max_episode_steps={cycles}", stacklevel=3)
 
     def step(self, action: np.ndarray):
         if self._done:  # the same rule and message as the PettingZoo face

@@ -5,12 +5,32 @@ acts for each robot on its own observation); slot 3 k + i is robot i of formatio
 follows SB3's DummyVecEnv conventions: auto-reset on done, ``terminal_observation`` and
 ``TimeLimit.truncated`` in the infos of the finished slots, ``reset_infos``, and seeding via
 ``VecEnv.seed(s)`` (which ``PPO(..., seed=s)`` calls): formation k then gets seed s + k.
+
+Episode statistics: a finished slot's info also holds ``episode = {"r": return, "l":
+length, "t": seconds since the VecEnv was made}``, as SB3's Monitor / VecMonitor write it
+(r is that robot's own return, accumulated in float32 as VecMonitor does, so the numbers
+are the same), and ``episode_metrics`` (the formation's IAE/ITAE/RMSE/effort). SB3 logs
+``rollout/ep_rew_mean`` from it with no wrapper, and ``env_is_wrapped(Monitor)`` answers
+True, so ``evaluate_policy`` / ``EvalCallback`` read those returns without warning. A
+VecMonitor on top is therefore unnecessary: it still works (it recomputes the same r and l
+and overwrites ``episode``), but SB3 warns that it overwrites the Monitor statistics.
+
+Curriculum: all slots share one core, and its scenario can be switched while training;
+every episode that starts afterwards (auto-resets included) is drawn from the new one;
+episodes already running keep their path and robots (a scenario of another duration
+changes ``max_cycles`` at once, as ``FormationCore.set_scenario`` does). Any of
+``venv.set_attr("scenario", name)``, ``venv.env_method("set_scenario", name)`` or
+``venv.set_options({"scenario": name})`` (validated at once: ConfigError) does it, also
+through SB3 wrappers and from a callback (``self.training_env``).
+
 This module imports SB3; the rest of formation_env does not.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+import warnings
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -20,6 +40,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 from formation_env.core import OBS_CLIP, FormationCore, make_core
 from formation_env.errors import ConfigError, InputError
 from formation_env.rng import seed_key
+from formation_env.scenarios import get_scenario
 
 __all__ = ["FormationVecEnv", "make_vec_env"]
 
@@ -46,6 +67,9 @@ class FormationVecEnv(VecEnv):
                          spaces.Box(-1.0, 1.0, (2,), np.float32))
         self._actions = np.zeros((self.core.n, 3, 2))
         self._obs = np.zeros((self.num_envs, d), np.float32)
+        # each slot's running return, float32 like VecMonitor's (same sums, same order)
+        self._returns = np.zeros(self.num_envs, np.float32)
+        self._t_start = time.time()  # Monitor's "t" counts from the wrapper's creation
 
     @property
     def num_formations(self) -> int:
@@ -62,6 +86,7 @@ class FormationVecEnv(VecEnv):
         seed = self._seeds[0] if self.eval_seed is None else self.eval_seed
         options = self._options[0] or None
         self._obs = self.core.reset(seed=seed, options=options).reshape(self.num_envs, -1)
+        self._returns[:] = 0.0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
@@ -85,6 +110,7 @@ class FormationVecEnv(VecEnv):
         term, trunc = core._flags[:, 0], core._flags[:, 1]
         done = term | trunc
         rewards = core._reward.astype(np.float32).reshape(-1)
+        self._returns += rewards  # one vector add; per-slot Python work only for finished slots
         dones = np.repeat(done, 3)
         # Slots that did not finish share one empty dict (a fresh one per step): 3 N fresh
         # dicts cost ~0.45 ms at N = 4096, a sixth of a step. SB3 only reads those infos
@@ -98,16 +124,55 @@ class FormationVecEnv(VecEnv):
             columns = [v.tolist() for v in metrics.values()]
             episodes = [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
             limit = (trunc[idx] & ~term[idx]).tolist()
+            per_robot = self._returns.reshape(-1, 3)  # a view: (formation, robot)
+            returns = per_robot[idx].tolist()  # the exact float32 sums, as Python floats
+            per_robot[idx] = 0.0
+            lengths = core.sim._ep.step[idx].tolist()  # steps since the reset, before restart
+            elapsed = round(time.time() - self._t_start, 6)
             for j, k in enumerate(idx.tolist()):
                 for i in range(3):
                     infos[3 * k + i] = {"terminal_observation": final[3 * j + i],
-                                        "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j]}
+                                        "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j],
+                                        "episode": {"r": returns[j][i], "l": lengths[j], "t": elapsed}}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
         self._obs = obs.reshape(self.num_envs, -1)  # the core's fresh array of this step
         return self._obs, rewards, dones, infos
 
     def close(self) -> None:
         pass
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """SB3's VecEnv.set_options, but ``{"scenario": name}`` is checked and applied now
+        (ConfigError for an unknown name), so every later reset, auto-resets included,
+        draws from it: the curriculum switch (SB3's own only reaches the next explicit
+        ``reset()``, which auto-resets never call). Unknown keys warn and are ignored, as
+        the core's reset does. A list (one dict per slot) must agree on the scenario: the
+        slots share one core."""
+        entries = [options] if options is None or isinstance(options, Mapping) else options
+        try:
+            entries = list(entries)
+        except TypeError:
+            raise InputError(f"options must be a dict, a list of dicts or None, "
+                             f"got {type(options).__name__}") from None
+        scenarios, unknown = [], set()
+        for entry in entries:
+            if entry is None:
+                continue
+            if not isinstance(entry, Mapping):
+                raise InputError(f"options must be a dict, a list of dicts or None, got an entry "
+                                 f"{type(entry).__name__}")
+            unknown |= set(entry) - {"scenario"}
+            if "scenario" in entry:
+                scenarios.append(get_scenario(entry["scenario"]))  # ConfigError now, not later
+        if any(sc != scenarios[0] for sc in scenarios[1:]):
+            raise ConfigError(f"set_options: one scenario for all slots (they share one core), got "
+                              f"{sorted({sc.name for sc in scenarios})}")
+        if unknown:
+            warnings.warn(f"ignoring unknown reset option(s) {sorted(unknown)}; known: ['scenario']",
+                          stacklevel=2)
+        if scenarios:
+            self.core.set_scenario(scenarios[0])
+        super().set_options(None)  # nothing left for the next reset(): the core has it
 
     # ---- the attribute protocol: every slot shares one core -------------------------
     def _count(self, indices: VecEnvIndices) -> int:
@@ -136,7 +201,12 @@ class FormationVecEnv(VecEnv):
         return [result] * self._count(indices)
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * self._count(indices)
+        """True only for SB3's Monitor: the slots report its episode statistics themselves
+        (see the module docstring), which is what SB3 asks this for (evaluate_policy,
+        VecMonitor); no other wrapper is applied."""
+        from stable_baselines3.common.monitor import Monitor
+
+        return [wrapper_class is Monitor] * self._count(indices)
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None] * self.num_envs

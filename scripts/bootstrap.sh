@@ -14,6 +14,7 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   # torch first, pinned: 2.13.0 is a CPU wheel on this machine's disk (seconds to install).
   # An open `torch` requirement with no torch present can pull a multi-GB CUDA build.
   python -m pip install -q "torch==2.13.0"
-  python -m pip install -q -e ".[test]"
+  # zoo and video: the optional rl-zoo3 and RecordVideo tests run instead of skipping (~7 s more)
+  python -m pip install -q -e ".[test,zoo,video]"
   echo "$want" > "$stamp"
 fi

@@ -146,6 +146,8 @@ BAD_ARGUMENTS = [
     ({"substeps": 2.5}, "substeps"),
     ({"robot": "marsrover"}, "marsrover"),
     ({"robot": 3}, "robot"),
+    ({"robot": ["pioneer2", "pioneer2", (0.3, 0.2)]}, "robot\\[2\\]"),
+    ({"robot": ["pioneer2", "pioneer2", (0.3, -0.2, 0, 1, 0, 1)]}, "theta2"),
     ({"residual_base": "adaptiv"}, "residual_base"),
     ({"action_layer": ["velocity"]}, "action_layer"),
     ({"scenario": 7}, "scenario"),
@@ -202,6 +204,9 @@ def test_what_users_type_is_accepted():
     np.testing.assert_array_equal(by_name.robot.theta, RobotParams.from_presets("robulab10").theta)
     mixed = FormationCore(1, robot=["pioneer2", "pioneer3dx", "khepera3"])
     assert mixed.robot.theta[2, 0] == formation_env.PRESETS["khepera3"][0]
+    own = FormationCore(1, robot=["pioneer2", "pioneer2", (0.3, 0.25, 0.0, 1.0, 0.0, 1.0)])
+    np.testing.assert_array_equal(own.robot.theta[2], [0.3, 0.25, 0.0, 1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(own.robot.theta[0], formation_env.PRESETS["pioneer2"])
     core = FormationCore(1, reward={"velocity": 0.5})
     assert core.reward_weights.velocity == 0.5 and core.reward_weights.pose == 1.0
     assert FormationCore(1, max_cycles=600.0).max_cycles == 600
@@ -347,3 +352,13 @@ def test_junk_actions_are_input_errors(action):
         venv.step(action)
     assert_same_state(before[0], snapshot(g.core))
     assert_same_state(before[1], snapshot(venv.core))
+
+
+def test_a_time_limit_shorter_than_the_episode_is_named():
+    env = gymnasium.make("formation_env/Formation-v0", max_cycles=1000)
+    with pytest.warns(UserWarning, match="max_episode_steps=1000"):
+        env.reset(seed=0)
+    env = gymnasium.make("formation_env/Formation-v0")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="max_cycles=900"):
+        env.reset(seed=0, options={"scenario": Scenario("long", duration=90.0)})
