@@ -35,6 +35,7 @@ import hashlib
 import inspect
 import os
 import stat
+import sys
 import tempfile
 import warnings
 from collections.abc import Callable, Iterable
@@ -214,9 +215,12 @@ class _HashKeyedCache(caching.FunctionCache):
 
     def load_overload(self, sig: object, target_context: object) -> object | None:
         try:
-            return super().load_overload(sig, target_context)
+            found = super().load_overload(sig, target_context)
         except OSError:
-            return None  # unreadable: compile afresh
+            found = None  # unreadable: compile afresh
+        if found is None:
+            _announce_compiling()
+        return found
 
     def save_overload(self, sig: object, data: object) -> None:
         try:
@@ -225,6 +229,19 @@ class _HashKeyedCache(caching.FunctionCache):
             _warn_once(f"cannot save a compiled kernel in {self.cache_path} ({_reason(err)}); it "
                        "compiles again in the next process. Set NUMBA_CACHE_DIR to a writable "
                        "directory.", stacklevel=1)  # here: numba's frames above mean nothing
+
+
+_announced = False
+
+
+def _announce_compiling() -> None:
+    """One line on stderr at the first cache miss of a process: the silent ~20 s of a cold
+    start looked like a hang (``formation-env warmup`` compiles everything ahead)."""
+    global _announced
+    if not _announced:
+        _announced = True
+        print(f"formation_env: compiling the kernels once for this machine and version (~20 s; cache "
+              f"{cache_dir()})", file=sys.stderr, flush=True)
 
 
 def jit(fn: Callable) -> Callable:

@@ -66,8 +66,12 @@ def _run(script: str, **env: str | None) -> tuple[dict, list[str]]:
     # The only stderr lines mentioning a cache must be our warning (numba's would, too); the
     # indented ones are the source lines the warnings module echoes under each warning.
     warned = [line for line in proc.stderr.splitlines()
-              if "cache" in line.lower() and not line.startswith("  ")]
+              if "cache" in line.lower() and not line.startswith(("  ", COMPILING))]
+    _run.compiling = [line for line in proc.stderr.splitlines() if line.startswith(COMPILING)]
     return json.loads(proc.stdout.strip().splitlines()[-1]), warned
+
+
+COMPILING = "formation_env: compiling the kernels"
 
 
 def _numba_files(*dirs: Path) -> set[Path]:
@@ -105,9 +109,13 @@ def test_an_edit_of_an_inlined_callee_is_never_served_stale(places, where):
     env = _where(places, where)
     script = RUN_KERNEL.format(before_call="")
     first, warned = _run(script, **env)
+    announced_first = _run.compiling
     again, _ = _run(script, **env)
+    announced_again = _run.compiling
     (places["src"] / "callee.py").write_text(CALLEE.format(2))
     edited, _ = _run(script, **env)
+    if where != "memory":  # a cold cache says, in one line, why the first call takes long
+        assert len(announced_first) == 1 and announced_again == [] and len(_run.compiling) == 1
 
     assert (first["value"], again["value"], edited["value"]) == (1, 1, 2)
     if where == "memory":

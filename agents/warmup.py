@@ -1,0 +1,26 @@
+"""``formation-env warmup``: compile and cache every kernel once (after install, in CI,
+before spawning SubprocVecEnv workers), so no later run waits ~20 s for it."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from formation_env.cli import command_parser
+
+    command_parser("formation-env warmup", __doc__.split("\n")[0]).parse_args(
+        sys.argv[1:] if argv is None else argv)
+    from baselines.reproduce import run_paper
+    from formation_env import _jit
+    from formation_env.warmup import warmup
+
+    start = time.perf_counter()
+    warmup()
+    run_paper()  # the baselines' numpy-API kernels (control layer, compensators)
+    where = _jit.cache_dir() or "memory only (nothing writable; see the warning)"
+    print(f"kernels compiled in {time.perf_counter() - start:.1f} s; cache: {where}")
+    return 0
