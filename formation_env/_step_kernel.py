@@ -31,7 +31,7 @@ from baselines._kernels import (
 from formation_env._geometry_kernel import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
 from formation_env._kernels import rk4_inplace
-from formation_env._planning_kernel import path_pose, shape_point
+from formation_env._planning_kernel import path_pose, shape_point, table_point
 
 # action layers (formation_env.core.ACTION_LAYERS, in that order)
 VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
@@ -68,7 +68,10 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         trig: (2, N, 3) scratch: cos, sin of the headings from the integrator (saves three
             sincos per formation when the heading is measured without noise).
         noise: (N, 3, 5) measurement noise [x, y, psi, u, w] of this step (zeros: none).
-        plan: (offset, velocity, amplitude, frequency, phase, times, shapes, transition).
+        plan: (offset, velocity, [amplitude, frequency, phase], times, shapes, transition,
+            tables, index) (``PlanTable.arrays``): a tabulated formation (index[n, 0] >= 0)
+            reads row min(steps, K) of its table (after its end the last row holds with
+            zero rate), the others evaluate their path and shape schedule at steps Ts.
         ctrl: (kappa (6,), saturation (6,), v_d_dot clip (2,), prev v_d (N, 3, 2)).
         comp: (kind, theta^ (N, 3, 6), bounds (N, 2, 3, 6), adapt (12,), gains (4,)).
         buf: named (N, ...) signal buffers written here: pose (N, 3, 3), velocity (N, 3, 2),
@@ -85,7 +88,8 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
     layer = int(cfg[LAYER])
     clip = cfg[OBS_CLIP]
     pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, v_ref, prev_a = buf
-    offset, velocity, amp, freq, phase, times, shapes, transition = plan
+    offset, velocity, terms, times, shapes, transition, table, index = plan
+    amp, freq, phase = terms[0], terms[1], terms[2]
     kappa, sat, rate_clip, prev_vd = ctrl
     kind, theta, bounds, adapt, gains = comp
     if stepping:  # the caller has checked that every action is finite
@@ -137,12 +141,16 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])
         q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5] = r[:6]
         degen = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
-        # planning layer at t = steps Ts (never drifts)
+        # planning layer at t = steps Ts (never drifts); a table reads row steps exactly
         t = steps[n] * dt
-        ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
+        if table.shape[0] != 0 and index[n, 0] >= 0:  # zero-size tables: only this size check
+            ok = True
+            c_des, s_des = table_point(table, index[n, 0], index[n, 1], float(steps[n]), q_des, q_des_dot, n)
+        else:  # (branching here, not in an inline helper, is free: see table_point)
+            ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
+            shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
         if not ok:
             code = PATH_STOPPED
-        shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
         formation_error(q_des[n], q[n], q_err[n])
         if layer != VELOCITY:  # control layer, conversion, compensation (the baseline's)
             control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)

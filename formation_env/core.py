@@ -316,7 +316,8 @@ class FormationCore:
         """Start new episodes (all formations, or ``indices``); returns obs (N, 3, obs_dim).
 
         ``seed`` s gives formation k the seed s + k; without a seed each formation continues
-        its own stream (its next episode). ``options``: {"scenario": name}.
+        its own stream (its next episode). ``options``: {"scenario": name or Scenario}
+        (a user's task too: :meth:`formation_env.scenarios.Scenario.from_trajectory`).
         """
         self.restart(seed, indices, options)
         return self._obs.copy()
@@ -348,7 +349,7 @@ class FormationCore:
             keys, episodes = self.sim._ep.seed[idx], self.sim._ep.episode[idx] + np.uint64(1)
         # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
         # seed, each formation its own next episode. The plan is drawn from the same keys.
-        new_plan = (scenario or self._scenario).make_plan(keys, episodes)
+        new_plan = (scenario or self._scenario).make_plan(keys, episodes, dt=self.dt)  # on our grid
         if scenario is not None:
             self.set_scenario(scenario)
         if indices is None:

@@ -25,6 +25,13 @@ array operations whatever N is.
 :class:`FormationPlan` combines the two; factories build the paper's plan, circles,
 lemniscates, lines and per-formation random plans (:func:`random_plan`, reproducible per
 formation seed whatever the batch size). :func:`make_plan` dispatches by name.
+
+* User-defined tasks, :class:`TrajectoryTable`: any ``fn(t) -> (q_des, q_des_dot)``
+  tabulated on the control grid t_k = k Ts (:func:`tabulate`); a formation of a plan may
+  follow such a table instead of its path and schedule, and the env step then reads row k
+  at step k, i.e. fn(k Ts) exactly. :func:`waypoint_trajectory` builds such an fn: a C1
+  cubic Hermite (Catmull-Rom) spline through centroid waypoints, the heading along it as
+  above, shapes keyframed with the quintic smoothstep, every rate analytic.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -39,10 +47,11 @@ import numpy as np
 from formation_env.errors import ConfigError, DegenerateFormationError, InputError
 from formation_env.geometry import infeasible_shape_mask
 from formation_env.rng import STREAM_RESET, entropy_seed, uniform
-from formation_env.validation import as_finite_array
+from formation_env.validation import as_finite_array, config_real
 
 __all__ = [
     "FAMILIES",
+    "GRID_SNAP",
     "MIN_PATH_SPEED",
     "PAPER_DURATION",
     "PAPER_SHAPES",
@@ -52,6 +61,8 @@ __all__ = [
     "PlanTable",
     "ShapeSchedule",
     "SinusoidPath",
+    "TrajectoryTable",
+    "WaypointTrajectory",
     "circle_plan",
     "lemniscate_plan",
     "line_plan",
@@ -59,6 +70,8 @@ __all__ = [
     "paper_plan",
     "paper_schedule",
     "random_plan",
+    "tabulate",
+    "waypoint_trajectory",
 ]
 
 #: Below this centroid speed [m/s] the desired heading psiFd is considered undefined.
@@ -527,17 +540,21 @@ def paper_schedule(n: int = 1, transition: float = 0.0) -> ShapeSchedule:
 
 @dataclass(frozen=True, eq=False)
 class FormationPlan:
-    """Off-line plan for N formations: centroid path + shape schedule.
+    """Off-line plan for N formations: centroid path + shape schedule, or a table.
 
     Attributes:
         path: centroid path (gives xFd, yFd, psiFd).
         shape: shape schedule (gives pFd, qFd, betaFd).
         family: (N,) labels of the path family of each formation (informational).
+        tables: None (every formation analytic), or (N,) object array holding, per
+            formation, a :class:`TrajectoryTable` it follows instead of its path and shape
+            (whose rows are then placeholders: see :meth:`from_table`), or None.
     """
 
     path: SinusoidPath
     shape: ShapeSchedule
     family: np.ndarray = field(default=None)  # type: ignore[assignment]
+    tables: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.path, SinusoidPath) or not isinstance(self.shape, ShapeSchedule):
@@ -550,10 +567,43 @@ class FormationPlan:
         if family.shape != (n,):
             raise ConfigError(f"family must have shape ({n},), got {family.shape}")
         object.__setattr__(self, "family", _frozen(family.copy()))
+        if self.tables is not None:
+            tables = np.empty(n, dtype=object)
+            try:
+                tables[:] = list(self.tables)
+            except (TypeError, ValueError):
+                raise ConfigError(f"tables must be a sequence of {n} TrajectoryTable or None") from None
+            if not all(tb is None or isinstance(tb, TrajectoryTable) for tb in tables):
+                raise ConfigError("tables must hold TrajectoryTable or None entries")
+            # no table at all: the analytic plan, so its fast paths stay as they were
+            object.__setattr__(self, "tables", None if all(tb is None for tb in tables) else
+                               _frozen(tables))
+
+    @classmethod
+    def from_table(cls, table: TrajectoryTable, n: int = 1) -> FormationPlan:
+        """n formations following ``table``. Their path and shape rows are placeholders
+        (a unit-speed line along the first row's heading, its shape held) that nothing
+        evaluates: the table gives q_des (see :meth:`__call__`)."""
+        if not isinstance(table, TrajectoryTable):
+            raise ConfigError(f"from_table needs a TrajectoryTable, got {type(table).__name__}")
+        n = _batch_size(n)
+        q0 = table.values[0, :6]
+        path = SinusoidPath._trusted(
+            offset=np.tile(q0[:2], (n, 1)), velocity=np.tile([np.sin(q0[2]), np.cos(q0[2])], (n, 1)),
+            amplitude=np.zeros((n, 2, 0)), frequency=np.zeros((n, 2, 0)), phase=np.zeros((n, 2, 0)))
+        shape = ShapeSchedule._trusted(np.zeros((n, 0)), np.tile(q0[3:], (n, 1, 1)), np.zeros(n))
+        return cls(path, shape, np.full(n, table.name), np.full(n, table, dtype=object))
 
     @property
     def num_formations(self) -> int:
         return self.path.num_formations
+
+    @property
+    def tabulated(self) -> np.ndarray:
+        """(N,) bool: formations that follow a :class:`TrajectoryTable`."""
+        if self.tables is None:
+            return np.zeros(self.num_formations, dtype=bool)
+        return np.array([tb is not None for tb in self.tables])
 
     def __len__(self) -> int:
         return self.num_formations
@@ -562,18 +612,62 @@ class FormationPlan:
         """q_des(t) and q_des_dot(t), each (N, 6) = [xF, yF, psiF, pF, qF, betaF] (eq. 6).
 
         Args:
-            t: (N,) per-formation times or a scalar for all [s]; finite.
+            t: (N,) per-formation times or a scalar for all [s]; finite. A plan of one
+                formation also takes a 1-D array of M times and returns (M, 6) (the plan
+                along a time grid; so a one-formation plan is a trajectory function for
+                :func:`tabulate`).
         Returns:
-            q_des [m, m, rad in [-pi, pi), m, m, rad] and its analytic rate [per s].
+            q_des [m, m, rad, m, m, rad] and its rate [per s]: analytic for the path and
+            shape schedule (psiF wrapped to [-pi, pi)), or read from the formation's
+            :class:`TrajectoryTable` (see :meth:`TrajectoryTable.__call__`).
         Raises:
             InputError: t is not finite or has the wrong shape.
             ConfigError: a centroid path stops at t (heading undefined).
         """
-        t = _times(t, self.num_formations)
+        n = self.num_formations
+        if n == 1 and np.ndim(t) == 1 and np.size(t) > 1:
+            return self.select(np.zeros(np.size(t), dtype=np.intp))(t)
+        t = _times(t, n)
         q, rate = np.empty((t.shape[0], 6)), np.empty((t.shape[0], 6))
         self.path._pose(t, q, rate)
         self.shape._evaluate(t, q, rate)
+        if self.tables is not None:
+            from formation_env._planning_kernel import table_batch
+
+            stack, index, dt = self._table_arrays
+            table_batch(stack, index, _grid_coordinate(t, dt), q, rate)
         return q, rate
+
+    @cached_property
+    def _table_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tables (U, R, 12), index (N, 2) int64, dt (N,)) for the compiled kernels: the
+        distinct tables stacked (R = the most rows; shorter ones padded with their last
+        row), and per formation [its table's slot (-1: analytic), that table's K];
+        zero-size tables when no formation is tabulated."""
+        n = self.num_formations
+        index = np.zeros((n, 2), dtype=np.int64)
+        index[:, 0] = -1
+        dt = np.ones(n)
+        unique: dict[int, int] = {}
+        owners: list[TrajectoryTable] = []
+        for k, tb in enumerate(() if self.tables is None else self.tables):
+            if tb is not None:
+                index[k] = unique.setdefault(id(tb), len(owners)), tb.num_steps
+                if index[k, 0] == len(owners):
+                    owners.append(tb)
+                dt[k] = tb.dt
+        stack = np.empty((len(owners), max((tb.values.shape[0] for tb in owners), default=1), 12))
+        for j, tb in enumerate(owners):
+            _put_table(stack, j, tb)
+        return stack, index, dt
+
+    def require_grid(self, dt: float) -> None:
+        """ConfigError unless every table of the plan is on the grid of step ``dt`` [s] (the
+        env reads row k at step k, so a table of another step would run at the wrong speed)."""
+        for tb in () if self.tables is None else self.tables:
+            if tb is not None and tb.dt != dt:
+                raise ConfigError(f"trajectory {tb.name!r} is tabulated at dt = {tb.dt:g} s but the env "
+                                  f"steps at dt = {dt:g} s; tabulate it at the env's dt")
 
     def select(self, indices: object) -> FormationPlan:
         """Sub-batch (or reordering / repetition) of formations by integer or bool index."""
@@ -588,7 +682,8 @@ class FormationPlan:
             raise ConfigError(f"bad formation indices: {exc}") from None
         if family.size == 0:
             raise ConfigError("selection is empty")
-        return FormationPlan(self.path.select(idx), self.shape.select(idx), family)
+        tables = None if self.tables is None else self.tables[idx]
+        return FormationPlan(self.path.select(idx), self.shape.select(idx), family, tables)
 
     @classmethod
     def concatenate(cls, plans: Sequence[FormationPlan]) -> FormationPlan:
@@ -604,7 +699,11 @@ class FormationPlan:
             **{k: np.concatenate([getattr(p, k) for p in paths]) for k in _PATH_FIELDS})
         shape = ShapeSchedule._trusted(*(np.concatenate([getattr(s, k) for s in scheds])
                                          for k in ("times", "shapes", "transition")))
-        return cls(path, shape, np.concatenate([p.family for p in plans]))
+        tables = None
+        if any(p.tables is not None for p in plans):
+            tables = np.concatenate([np.full(p.num_formations, None, dtype=object) if p.tables is None
+                                     else p.tables for p in plans])
+        return cls(path, shape, np.concatenate([p.family for p in plans]), tables)
 
     def replace(self, indices: object, other: FormationPlan) -> FormationPlan:
         """A copy whose formations ``indices`` (integer, 1-D) come from ``other`` in order.
@@ -624,20 +723,45 @@ class FormationPlan:
         return both.select(order)
 
 
+def _put_table(stack: np.ndarray, j: int, tb: TrajectoryTable) -> None:
+    """Slot j of a (U, R, 12) table array now holds ``tb`` (padded with its last row)."""
+    k = tb.values.shape[0]
+    stack[j, :k] = tb.values
+    stack[j, k:] = tb.values[-1]
+
+
 class PlanTable:
     """A batch of plans held in writable arrays, re-planned in place formation by formation.
 
     What a vectorised env needs when a few of its N formations reset each step:
     :meth:`FormationPlan.replace` builds a new N-formation plan (O(N) copies, ~1 ms at
-    N = 4096), :meth:`write` overwrites the rows. :attr:`arrays` feeds the compiled
-    planning kernels; :attr:`plan` is the equivalent (immutable) FormationPlan.
+    N = 4096), :meth:`write` overwrites the rows. :attr:`plan` is the equivalent
+    (immutable) FormationPlan. :attr:`arrays` is the env step's ``plan`` argument, eight
+    arrays (numba unboxes each argument array at every call, ~85 ns): path offset (N, 2),
+    velocity (N, 2), terms (3, N, 2, K) = amplitude, frequency, phase; shape times (N, M),
+    shapes (N, M + 1, 3), transition (N,); tables (U, R, 12) and index (N, 2) int64 =
+    [slot of the formation's table (-1: analytic), that table's K].
+
+    Tabulated formations may mix with analytic ones. Each distinct :class:`TrajectoryTable`
+    (by identity: every formation of a trajectory scenario shares one) is stored once, in
+    a slot of the tables array; a slot no formation uses any more is reused by the next
+    new table, so re-planning with fresh tables does not grow the array without bound.
+    With no tabulated formation left the tables are zero-size again (U = 0).
     """
 
     def __init__(self, plan: FormationPlan) -> None:
         self._set(plan)
 
     def _set(self, plan: FormationPlan) -> None:
-        self.arrays = tuple(np.array(a) for a in (*plan.path._arrays(), *plan.shape._arrays()))
+        stack, index, _ = plan._table_arrays
+        path = plan.path
+        self.arrays = (np.array(path.offset), np.array(path.velocity),
+                       np.stack([path.amplitude, path.frequency, path.phase]),
+                       *(np.array(a) for a in plan.shape._arrays()), stack.copy(), index.copy())
+        self._owners: list[TrajectoryTable | None] = [None] * stack.shape[0]  # the table in each slot
+        for k, j in enumerate(index[:, 0]):
+            if j >= 0:
+                self._owners[j] = plan.tables[k]
         self.family = plan.family.astype(object)  # names of any length
         self._plan: FormationPlan | None = plan
 
@@ -645,30 +769,338 @@ class PlanTable:
     def num_formations(self) -> int:
         return self.arrays[0].shape[0]
 
+    @property
+    def table_slots(self) -> int:
+        """U: trajectory tables the arrays have room for (0: no formation is tabulated)."""
+        return self.arrays[6].shape[0]
+
     def write(self, indices: np.ndarray, other: FormationPlan) -> None:
         """Formations ``indices`` (distinct ints) now follow ``other`` (one per index)."""
         idx = np.asarray(indices)
         if idx.shape != (other.num_formations,):
             raise ConfigError(f"need one index per formation of other ({other.num_formations}), "
                               f"got shape {idx.shape}")
-        terms, switches = self.arrays[2].shape[2], self.arrays[5].shape[1]
+        terms, switches = self.arrays[2].shape[3], self.arrays[3].shape[1]
         if other.path.num_terms > terms or other.shape.num_switches > switches:  # rare: grow
             self._set(FormationPlan.concatenate([self.plan, other]).select(np.arange(self.num_formations)))
-            terms, switches = self.arrays[2].shape[2], self.arrays[5].shape[1]
-        new = (*other.path.padded(terms)._arrays(), *other.shape.padded(switches)._arrays())
-        for table, rows in zip(self.arrays, new, strict=True):
-            table[idx] = rows
+            terms, switches = self.arrays[2].shape[3], self.arrays[3].shape[1]
+        path, shape = other.path.padded(terms), other.shape.padded(switches)
+        offset, velocity, path_terms, times, shapes, transition = self.arrays[:6]
+        offset[idx], velocity[idx] = path.offset, path.velocity
+        path_terms[:, idx] = np.stack([path.amplitude, path.frequency, path.phase])
+        times[idx], shapes[idx], transition[idx] = shape._arrays()
+        self._write_tables(idx, other)
         self.family[idx] = other.family
         self._plan = None
+
+    def _write_tables(self, idx: np.ndarray, other: FormationPlan) -> None:
+        """Point formations ``idx`` at the slots of ``other``'s tables (storing new ones)."""
+        index = self.arrays[7]
+        index[idx] = (-1, 0)
+        if other.tables is None and not self._owners:  # analytic into analytic: nothing to do
+            return
+        slot = index[:, 0]
+        in_use = np.zeros(len(self._owners), dtype=bool)
+        in_use[slot[slot >= 0]] = True
+        for j in np.flatnonzero(~in_use):  # free: no formation reads them any more
+            self._owners[j] = None
+        where = {id(tb): j for j, tb in enumerate(self._owners) if tb is not None}
+        for k, tb in enumerate(() if other.tables is None else other.tables):
+            if tb is not None:
+                j = where.get(id(tb))
+                if j is None:
+                    j = where[id(tb)] = self._store(tb)
+                index[idx[k]] = j, tb.num_steps
+        if not any(tb is not None for tb in self._owners):  # all analytic again: zero-size
+            self.arrays = (*self.arrays[:6], np.zeros((0, 1, 12)), index)
+            self._owners = []
+
+    def _store(self, tb: TrajectoryTable) -> int:
+        """A free slot (after growing the tables if there is none) now holding ``tb``."""
+        free = next((j for j, owner in enumerate(self._owners) if owner is None), None)
+        width = self.arrays[6].shape[1]
+        if free is None or tb.values.shape[0] > width:
+            size = len(self._owners) if free is not None else max(1, 2 * len(self._owners))
+            self._grow(size, max(tb.values.shape[0], width))
+            free = next(j for j, owner in enumerate(self._owners) if owner is None)
+        _put_table(self.arrays[6], free, tb)
+        self._owners[free] = tb
+        return free
+
+    def _grow(self, size: int, rows: int) -> None:
+        """Room for ``size`` tables of up to ``rows`` rows (the stored ones kept)."""
+        stack = self.arrays[6]
+        used, width = stack.shape[:2]
+        grown = np.zeros((size, rows, 12))
+        grown[:used, :width] = stack
+        grown[:used, width:] = stack[:, -1:]  # a table is padded with its last row
+        self._owners += [None] * (size - used)
+        self.arrays = (*self.arrays[:6], grown, self.arrays[7])
 
     @property
     def plan(self) -> FormationPlan:
         """The table as a FormationPlan (a snapshot, rebuilt after each write)."""
         if self._plan is None:
-            a = [arr.copy() for arr in self.arrays]
-            path = SinusoidPath._trusted(**dict(zip(_PATH_FIELDS, a[:5], strict=True)))
-            self._plan = FormationPlan(path, ShapeSchedule._trusted(*a[5:]), self.family)
+            offset, velocity, terms, times, shapes, transition = (a.copy() for a in self.arrays[:6])
+            path = SinusoidPath._trusted(offset=offset, velocity=velocity, amplitude=terms[0],
+                                         frequency=terms[1], phase=terms[2])
+            tables = None
+            if self._owners:
+                tables = np.array([None if j < 0 else self._owners[j] for j in self.arrays[7][:, 0]],
+                                  dtype=object)
+            self._plan = FormationPlan(path, ShapeSchedule._trusted(times, shapes, transition),
+                                       self.family, tables)
         return self._plan
+
+
+# --------------------------------------------------------------------------------------
+# tabulated trajectories (user-defined tasks)
+
+#: Grid coordinates t / dt within this many steps of an integer read that row exactly.
+GRID_SNAP = 1e-6
+
+_Q_NAMES = ("xF", "yF", "psiF", "pF", "qF", "betaF")
+
+
+def _grid_coordinate(t: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """u = t / dt, snapped to the nearest integer within GRID_SNAP (so k * dt reads row k
+    exactly, whatever the rounding of the product and the quotient)."""
+    u = t / dt
+    r = np.rint(u)
+    return np.where(np.abs(u - r) <= GRID_SNAP, r, u)
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryTable:
+    """One desired formation trajectory tabulated on the control grid t_k = k dt, k = 0..K.
+
+    Attributes:
+        values: (K + 1, 12), K >= 1: row k is [q_des(t_k), q_des_dot(t_k)], q_des = [xF (m),
+            yF (m), psiF (rad, eq. 3's: from +y, clockwise), pF (m), qF (m), betaF (rad)]
+            and its rate [m/s, rad/s]. psiF is kept as given (the control layer wraps the
+            heading error, eq. 6), so wrapped or continuous headings both work.
+        dt: grid step [s]: the env's control period Ts.
+        name: label (error messages, :attr:`FormationPlan.family`).
+
+    Every value must be finite and every shape a triangle (pF, qF > 0, 0 < betaF < pi):
+    ConfigError naming the first bad time otherwise. Build one with :func:`tabulate`.
+    """
+
+    values: np.ndarray
+    dt: float
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        name = self.name if isinstance(self.name, str) and self.name else "custom"
+        object.__setattr__(self, "name", name)
+        dt = config_real(self.dt, f"trajectory {name!r}: dt", low=0.0, strict=True)
+        object.__setattr__(self, "dt", dt)
+        try:
+            values = np.array(self.values, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"trajectory {name!r}: values must be numeric ({exc})") from None
+        if values.ndim != 2 or values.shape[1] != 12 or values.shape[0] < 2:
+            raise ConfigError(f"trajectory {name!r}: values must have shape (K + 1, 12) with K >= 1, "
+                              f"got {values.shape}")
+        bad = ~np.isfinite(values)
+        if bad.any():
+            k, c = (int(i) for i in np.argwhere(bad)[0])
+            what = f"q_des {_Q_NAMES[c]}" if c < 6 else f"q_des_dot {_Q_NAMES[c - 6]}"
+            raise ConfigError(f"trajectory {name!r}: {what} is {values[k, c]} at t = {k * dt:.6g} s "
+                              f"(row {k}); every value must be finite")
+        infeasible = infeasible_shape_mask(values[:, :6])
+        if infeasible.any():
+            k = int(np.argmax(infeasible))
+            raise ConfigError(f"trajectory {name!r}: the desired shape at t = {k * dt:.6g} s (row {k}) "
+                              f"is not a triangle: [pF, qF, betaF] = {values[k, 3:6].tolist()} "
+                              "(need pF, qF > 0 m and 0 < betaF < pi rad)")
+        object.__setattr__(self, "values", _frozen(values))
+
+    @property
+    def num_steps(self) -> int:
+        """K: the table holds t_0 = 0 .. t_K = K dt."""
+        return self.values.shape[0] - 1
+
+    @property
+    def duration(self) -> float:
+        """K dt [s]."""
+        return self.num_steps * self.dt
+
+    def __call__(self, t: object) -> tuple[np.ndarray, np.ndarray]:
+        """q_des, q_des_dot (M, 6) at M times t [s] (a scalar gives M = 1).
+
+        At grid times t = k dt (within GRID_SNAP steps) row k exactly; between grid times
+        linear interpolation of q_des (psiF along the wrapped difference) and, separately,
+        of q_des_dot; before 0 and after K dt the end rows hold with zero rate.
+        """
+        return FormationPlan.from_table(self)(np.atleast_1d(np.asarray(t, dtype=np.float64)))
+
+
+def tabulate(fn: Callable[[np.ndarray], tuple[Any, Any]], duration: float, dt: float = 0.1,
+             name: str = "custom") -> FormationPlan:
+    """A user-defined desired trajectory as a one-formation plan the compiled env step runs.
+
+    ``fn(t) -> (q_des, q_des_dot)`` is called once, with the 1-D array of grid times
+    t_k = k dt, k = 0..K, K = max(1, round(duration / dt)) (the env's default episode
+    length, ``max_cycles``), and must return two (K + 1, 6) arrays: q_des = [xF, yF, psiF,
+    pF, qF, betaF] in the conventions of :mod:`formation_env.geometry` (psiF from +y,
+    clockwise; a heading along the path is psiFd = pi/2 - atan2(dy, dx), Section V) and its
+    time derivative, which the control layer feeds forward (eq. 6). The env's q_des at step
+    k is then row k, i.e. fn(t)[k] bit for bit; after K dt the last row holds with zero rate.
+
+    Args:
+        fn: the trajectory (numpy-vectorised); a one-formation :class:`FormationPlan` or a
+            :class:`WaypointTrajectory` qualifies.
+        duration: [s] > 0.
+        dt: grid step [s] (the env's Ts; default 0.1).
+        name: label for errors and :attr:`FormationPlan.family`.
+    Raises:
+        ConfigError (one line, naming the problem and the first bad time): fn does not
+        return two arrays of shape (K + 1, 6), or a value is NaN/inf, or a shape is not a
+        triangle (pF, qF > 0, 0 < betaF < pi). Exceptions fn raises propagate.
+    """
+    if not callable(fn):
+        raise ConfigError(f"trajectory {name!r}: fn must be callable, got {type(fn).__name__}")
+    duration = config_real(duration, f"trajectory {name!r}: duration", low=0.0, strict=True)
+    dt = config_real(dt, f"trajectory {name!r}: dt", low=0.0, strict=True)
+    k = max(1, int(round(duration / dt)))
+    t = np.arange(k + 1) * dt  # = steps * dt in the env step, bit for bit
+    out = fn(t)
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        raise ConfigError(f"trajectory {name!r}: fn(t) must return (q_des, q_des_dot), got "
+                          f"{type(out).__name__}")
+    parts = []
+    for label, value in zip(("q_des", "q_des_dot"), out, strict=True):
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"trajectory {name!r}: {label} must be numeric ({exc})") from None
+        if arr.shape != (k + 1, 6):
+            raise ConfigError(f"trajectory {name!r}: {label} must have shape ({k + 1}, 6) (one row per "
+                              f"time of t, shape ({k + 1},)), got {arr.shape}")
+        parts.append(arr)
+    return FormationPlan.from_table(TrajectoryTable(np.concatenate(parts, axis=1), dt, name))
+
+
+@dataclass(frozen=True, eq=False)
+class WaypointTrajectory:
+    """A trajectory through waypoints: ``fn(t) -> (q_des, q_des_dot)`` for :func:`tabulate`.
+
+    Centroid: the cubic Hermite spline through (times[k], points[k]) [s, m] with velocities
+    ``velocities[k]`` [m/s] (C1: position and velocity continuous; outside [times[0],
+    times[-1]] a straight line at the end velocity, or periodic when ``period`` is set).
+    Heading along its velocity, psiFd = atan2(x', y') (= pi/2 - atan2(y', x'), Section V),
+    rate -(x' y'' - y' x'') / |c'|^2 (continuous in psiFd, its rate may jump at a waypoint,
+    where the spline's acceleration does). Shape [pF, qF, betaF]: shapes[j] at
+    shape_times[j], a quintic smoothstep from each keyframe to the next (C2, zero rate at
+    the keyframes; repeat a shape to hold it), the end keyframes held outside. Every rate
+    is analytic. Build one with :func:`waypoint_trajectory`.
+    """
+
+    times: np.ndarray
+    points: np.ndarray
+    velocities: np.ndarray
+    shape_times: np.ndarray
+    shapes: np.ndarray
+    period: float | None = None
+
+    @property
+    def duration(self) -> float:
+        """times[-1] [s] (the default episode length of :meth:`Scenario.from_trajectory`)."""
+        return float(self.times[-1])
+
+    def __call__(self, t: object) -> tuple[np.ndarray, np.ndarray]:
+        """q_des, q_des_dot: (6,) each for a scalar t [s], (M, 6) for a 1-D array of M times.
+
+        Raises:
+            ConfigError: the path speed vanishes at a requested time (heading undefined).
+        """
+        from formation_env._planning_kernel import waypoint_batch
+
+        arr = as_finite_array(t, "t (time)")
+        if arr.ndim > 1:
+            raise InputError(f"t (time) must be a scalar or 1-D, got shape {arr.shape}")
+        flat = np.atleast_1d(arr)
+        if self.period is not None:  # a closed loop repeats
+            flat = self.times[0] + np.mod(flat - self.times[0], self.period)
+        q, rate = np.empty((flat.size, 6)), np.empty((flat.size, 6))
+        bad = waypoint_batch(self.times, self.points, self.velocities, self.shape_times, self.shapes,
+                             flat, q, rate)
+        if bad >= 0:
+            raise ConfigError(f"waypoint path stops at t = {np.atleast_1d(arr)[bad]:.6g} s (speed "
+                              f"{np.hypot(*rate[bad, :2]):.3g} m/s < {MIN_PATH_SPEED} m/s): the heading "
+                              "psiFd is undefined there; move the waypoints or give velocities")
+        return (q[0], rate[0]) if arr.ndim == 0 else (q, rate)
+
+
+def waypoint_trajectory(times: Sequence[float], points: Sequence[Sequence[float]], *,
+                        velocities: Sequence[Sequence[float]] | None = None, closed: bool = False,
+                        shape_times: Sequence[float] | None = None,
+                        shapes: Sequence[Sequence[float]] | None = None) -> WaypointTrajectory:
+    """The C1 spline through centroid waypoints, heading along the path, keyframed shapes.
+
+    Args:
+        times: (K,) strictly increasing waypoint times [s], K >= 2 (the env starts at t = 0,
+            so usually times[0] = 0).
+        points: (K, 2) centroid waypoints [xF, yF] [m].
+        velocities: (K, 2) centroid velocities at the waypoints [m/s]; default Catmull-Rom
+            (non-uniform): (p[k+1] - p[k-1]) / (t[k+1] - t[k-1]) inside, one-sided chords
+            at the ends, or the chord across the seam when ``closed``.
+        closed: the last point must equal the first; the loop is periodic in t with period
+            times[-1] - times[0] (C1 across the seam).
+        shape_times: (M,) strictly increasing shape keyframe times [s]; needed with M >= 2
+            shapes.
+        shapes: (M, 3) keyframe shapes [pF (m), qF (m), betaF (rad)], each a triangle
+            (pF, qF > 0, 0 < betaF < pi; then every smoothstep blend is one too); default
+            the paper's [1 m, 1 m, pi/3] throughout.
+    Raises:
+        ConfigError: bad shapes or orders of the arguments, NaN/inf, an open seam.
+    """
+    t = _config_array(times, "waypoint times")
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ConfigError(f"waypoint times must be a strictly increasing 1-D array of >= 2 times [s], "
+                          f"got {t.tolist() if t.ndim == 1 else t.shape}")
+    p = _config_array(points, "waypoint points")
+    _check_shape(p, (t.size, 2), "waypoint points")
+    if closed and not np.allclose(p[0], p[-1], rtol=0.0, atol=1e-9):
+        raise ConfigError(f"closed: the last waypoint {p[-1].tolist()} must equal the first {p[0].tolist()}")
+    if closed:
+        p[-1] = p[0]  # exactly, so the loop repeats bit for bit
+    if velocities is not None:
+        v = _config_array(velocities, "waypoint velocities")
+        _check_shape(v, (t.size, 2), "waypoint velocities")
+    else:  # Catmull-Rom: the chord through the neighbours
+        v = np.empty_like(p)
+        v[1:-1] = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
+        if closed and t.size > 2:
+            v[0] = v[-1] = (p[1] - p[-2]) / ((t[1] - t[0]) + (t[-1] - t[-2]))
+        else:
+            v[0] = (p[1] - p[0]) / (t[1] - t[0])
+            v[-1] = (p[-1] - p[-2]) / (t[-1] - t[-2])
+    if shapes is None:
+        s = np.array([PAPER_SHAPES[0]])
+    else:
+        s = _config_array(shapes, "shapes")
+        if s.ndim != 2 or s.shape[1] != 3 or s.shape[0] < 1:
+            raise ConfigError(f"shapes must have shape (M, 3) [pF, qF, betaF], got {s.shape}")
+    if shape_times is None:
+        if s.shape[0] > 1:
+            raise ConfigError(f"{s.shape[0]} keyframe shapes need shape_times (one time each)")
+        st = np.zeros(1)
+    else:
+        st = _config_array(shape_times, "shape_times")
+        if st.shape != (s.shape[0],) or np.any(np.diff(st) <= 0):
+            raise ConfigError(f"shape_times must be {s.shape[0]} strictly increasing times [s], got "
+                              f"{st.tolist() if st.ndim == 1 else st.shape}")
+    q = np.zeros((s.shape[0], 6))
+    q[:, 3:] = s
+    infeasible = infeasible_shape_mask(q)
+    if infeasible.any():
+        j = int(np.argmax(infeasible))
+        raise ConfigError(f"keyframe shape {j} (t = {st[j]:.6g} s) is not a triangle: [pF, qF, betaF] = "
+                          f"{s[j].tolist()} (need pF, qF > 0 m and 0 < betaF < pi rad)")
+    return WaypointTrajectory(*(_frozen(a) for a in (t, p, v, st, s)),
+                              period=float(t[-1] - t[0]) if closed else None)
 
 
 # --------------------------------------------------------------------------------------

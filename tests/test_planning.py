@@ -376,3 +376,62 @@ def test_large_batch_evaluates():
     q, qdot = plan(np.linspace(0.0, 60.0, 65536))
     assert q.shape == qdot.shape == (65536, 6) and q.dtype == np.float64
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))
+
+
+def _table(name, rows, dt=0.1, speed=0.3):
+    """A straight-line trajectory table of ``rows`` rows (shape changing) for PlanTable tests."""
+    t = np.arange(rows) * dt
+    values = np.zeros((rows, 12))
+    values[:, 0], values[:, 2], values[:, 6] = speed * t, np.pi / 2, speed
+    values[:, 3], values[:, 4], values[:, 5] = 1.0 + 0.01 * t, 1.0, 1.0
+    values[:, 9] = 0.01
+    return P.TrajectoryTable(values, dt, name)
+
+
+def test_plan_table_writes_tabulated_rows_as_replace_would():
+    """Mixes of tabulated and analytic formations: the table arrays follow replace(), a
+    table is stored once however many formations share it, freed slots are reused, a
+    longer table grows the rows, and with no table left the arrays are zero-size again."""
+    table = P.PlanTable(P.FormationPlan.concatenate([P.paper_plan(2), P.line_plan()]))
+    assert table.table_slots == 0
+    reference = table.plan
+    a, b, c = _table("a", 50), _table("b", 80, speed=0.2), _table("c", 30)
+    t = np.array([0.0, 1.3, 4.9 + 0.05, 7.0, 100.0])
+    steps = ((np.array([1]), P.FormationPlan.from_table(a)),
+             (np.array([0, 2]), P.FormationPlan.from_table(a, 2)),  # the same table: one slot
+             (np.array([1]), P.circle_plan()),
+             (np.array([2]), P.FormationPlan.from_table(b)),  # more rows: grows
+             (np.array([0]), P.FormationPlan.concatenate([P.FormationPlan.from_table(c)])),
+             (np.array([0, 2]), P.random_plan(3, n=2, num_switches=6)))  # analytic again
+    for idx, new in steps:
+        table.write(idx, new)
+        reference = reference.replace(idx, new)
+        for time in (t[:3], t[2:]):
+            for got, want in zip(table.plan(time), reference(time), strict=True):
+                np.testing.assert_array_equal(got, want)
+        assert list(table.plan.tabulated) == list(reference.tabulated)
+        if idx.size == 2 and new.tables is not None:
+            assert table.table_slots == 1
+    assert table.table_slots == 0 and table.plan.tables is None
+
+
+def test_plan_table_reuses_freed_slots():
+    table = P.PlanTable(P.FormationPlan.from_table(_table("first", 40), 4))
+    for k in range(40):  # a fresh table per reset, as a random trajectory factory makes
+        table.write(np.array([k % 4]), P.FormationPlan.from_table(_table(f"t{k}", 40 + k % 3)))
+        want = table.plan.tables[k % 4]
+        assert want.name == f"t{k}"
+        np.testing.assert_array_equal(table.plan(np.full(4, 2.0))[0][k % 4], want(2.0)[0][0])
+    assert table.table_slots <= 8
+
+
+def test_one_formation_plan_evaluates_a_time_grid():
+    t = np.linspace(0.0, 60.0, 37)
+    for plan in (P.paper_plan(), P.FormationPlan.from_table(_table("grid", 700))):
+        q, qd = plan(t)
+        want = plan.select(np.zeros(t.size, dtype=np.intp))(t)
+        np.testing.assert_array_equal(q, want[0])
+        np.testing.assert_array_equal(qd, want[1])
+    np.testing.assert_array_equal(P.paper_plan()(t)[0], P.paper_plan(t.size)(t)[0])
+    with pytest.raises(InputError, match="shape"):
+        P.paper_plan(2)(t)  # several formations still need one time each
