@@ -21,12 +21,15 @@ def warmup() -> float:
     baselines' own are compiled by ``reproduce``). Returns the seconds it took (~0.5 s when cached)."""
     from formation_env import geometry
     from formation_env.core import ACTION_LAYERS, FormationCore
-    from formation_env.planning import make_plan
+    from formation_env.planning import make_plan, waypoint_trajectory
+    from formation_env.scenarios import Scenario
     from formation_env.simulator import BatchSimulator
 
     start = time.perf_counter()
+    fig8 = Scenario.from_trajectory("warmup", waypoint_trajectory(
+        np.linspace(0.0, 20.0, 5), np.c_[np.sin(np.linspace(0.0, np.pi, 5)), np.linspace(0.0, 4.0, 5)]))
     for layer in ACTION_LAYERS:
-        for scenario in ("paper", "train"):
+        for scenario in ("paper", "train", fig8):  # analytic, random and tabulated plans
             core = FormationCore(2, scenario=scenario, action_layer=layer)
             core.reset(seed=0)
             core.step(np.zeros((2, 3, 2)))
