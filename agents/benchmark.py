@@ -1,18 +1,26 @@
 """The headline comparison: learned vs analytical compensation on held-out scenarios.
 
-    formation-env benchmark [--seeds 20] [--out out/benchmark] [--json FILE] [--quick]
-    formation-env evaluate POLICY [--scenario NAME ...] [--seeds 20] [--json FILE]
+    formation-env benchmark [--policy NAME=PATH ...] [--algo A --layer L ...] [--no-shipped]
+                            [--scenario NAME ...] [--seeds 20] [--out out/benchmark] [--json FILE]
+                            [--quick] [--no-figures]
+    formation-env evaluate POLICY [--algo A --layer L ...] [--scenario NAME ...] [--seeds 20]
+                           [--seed0 S] [--json FILE] [--plot] [--out out/evaluate]
 
 Methods: ``none``, ``fixed`` and ``adaptive`` compensation (the paper's three, 40 %-wrong
 initial estimates), ``learned_replace`` (a policy replacing the compensation layer) and
 ``learned_residual`` (a residual on top of adaptive compensation); the learned ones are the
 policies shipped in ``agents/policies`` (made by ``formation-env train``, commands in their
-sidecars). Scenarios: the paper's; theta +-40 %; a payload mid-run; sensor noise; a
-trajectory family unseen in training. Seeds 10**6 + k (training and validation never use
-them). Metrics per run: IAE/ITAE of P_F and S_F, RMSE, failure (collision/divergence),
-control effort; summarised as mean and 95 % t-interval over seeds, the mean of the worst
-10 % of runs, and the paired difference to adaptive compensation (same seeds) with its
-95 % interval.
+sidecars; ``--no-shipped`` leaves them out). ``--policy NAME=PATH`` (repeatable) adds any
+SB3 zip under NAME: its sidecar (PATH with .json) says its algorithm, layer and env
+settings; for zips without one, ``--algo``/``--layer``/``--residual-base``/
+``--residual-scale`` say them, for all of them at once (so two sidecar-less zips of
+different kinds need a sidecar for one of them; a zip with a sidecar must agree with the
+flags). Scenarios: the paper's; theta +-40 %; a payload mid-run; sensor noise; a
+trajectory family unseen in training (``--scenario`` runs a part). Seeds 10**6 + k
+(training and validation never use them). Metrics per run: IAE/ITAE of P_F and S_F, RMSE,
+failure (collision/divergence), control effort; summarised as mean and 95 % t-interval
+over seeds, the mean of the worst 10 % of runs, and the paired difference to adaptive
+compensation (same seeds) with its 95 % interval.
 """
 
 from __future__ import annotations
@@ -20,26 +28,48 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import re
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 
 import numpy as np
 
-from agents.evaluation import BASELINES, METRICS, TEST_SEED0, load_method, rollout
-from agents.plots import benchmark_figures
+from agents.evaluation import (
+    BASELINES,
+    METRICS,
+    TEST_SEED0,
+    Method,
+    PolicySpec,
+    flag,
+    load_method,
+    paired_differences,
+    rollout,
+)
+from agents.plots import benchmark_figures, episode_figures
 from agents.stats import mean_ci95, worst_fraction_mean
-from formation_env.cli import at_least, check_output_dir, check_output_file, command_parser
+from agents.train import SB3_ALGOS
+from formation_env.cli import (
+    UsageError,
+    at_least,
+    check_output_dir,
+    check_output_file,
+    command_parser,
+    positive_number,
+)
 from formation_env.files import atomic_write_text, strict_json
 from formation_env.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.scenarios import get_scenario
 from formation_env.validation import config_int
 
-__all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "run_benchmark", "summarise"]
+__all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies", "run_benchmark", "summarise"]
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
            "learned_residual": POLICY_DIR / "ppo_residual.zip"}
 SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories")
 TABLE_METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S")
+#: A --policy NAME: it names table rows, JSON methods and figure files.
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
 def summarise(method: str, scenario: str, runs: dict) -> dict:
@@ -54,36 +84,35 @@ def summarise(method: str, scenario: str, runs: dict) -> dict:
     return row
 
 
-def run_benchmark(methods: dict[str, str], scenarios=SCENARIOS, num_seeds: int = 20,
-                  seed0: int = TEST_SEED0, reference: str = "adaptive") -> tuple[list[dict], dict]:
-    """Rows for every (method, scenario) and the paper-scenario paths of formation 0.
+def run_benchmark(methods: Mapping[str, str | Method], scenarios=SCENARIOS, num_seeds: int = 20,
+                  seed0: int = TEST_SEED0, reference: str = "adaptive",
+                  record: Collection[str] = ("paper",)) -> tuple[list[dict], dict]:
+    """Rows for every (method, scenario) and the episodes of formation 0 on the scenarios
+    in ``record`` (``{(method, scenario): baselines.reproduce.Run}``).
 
-    With ``reference`` among the methods, each row also gets ``vs_<reference>``: the
-    per-seed paired difference (method - reference) of IAE_P and IAE_S, mean and 95 %
-    interval (every method runs the same seeds, so the pairing removes the seed-to-seed
-    spread that dominates the unpaired intervals). Every method, scenario and count is
+    ``methods`` maps names to loaded methods or to :func:`load_method` specs. With
+    ``reference`` among them, each row also gets ``vs_<reference>``: the per-seed paired
+    difference (method - reference) of IAE_P and IAE_S, mean and 95 % interval
+    (:func:`agents.evaluation.paired_differences`). Every method, scenario and count is
     checked before the first rollout."""
     config_int(num_seeds, "num_seeds", low=1)
     config_int(seed0, "seed0", low=0)
     for sc in scenarios:
         get_scenario(sc)
-    loaded = {name: load_method(spec, name) for name, spec in methods.items()}
-    rows, paths, per_seed = [], {}, {}
+    loaded = {name: m if isinstance(m, Method) else load_method(m, name) for name, m in methods.items()}
+    rows, episodes, per_seed = [], {}, {}
     for name, method in loaded.items():
         for sc in scenarios:
-            runs = rollout(method, sc, num_seeds, seed0, record=(sc == "paper"))
+            runs = rollout(method, sc, num_seeds, seed0, record=sc in record)
             rows.append(summarise(name, sc, runs))
             per_seed[(name, sc)] = runs
-            if sc == "paper":
-                paths[name] = runs["run"]
-    if reference in methods:
+            if sc in record:
+                episodes[(name, sc)] = runs["run"]
+    if reference in loaded:
         for row in rows:
-            ref = per_seed[(reference, row["scenario"])]
-            own = per_seed[(row["method"], row["scenario"])]
-            row[f"vs_{reference}"] = {
-                m: dict(zip(("mean", "ci95"), mean_ci95(own[m] - ref[m]), strict=True))
-                for m in ("IAE_P", "IAE_S")}
-    return rows, paths
+            row[f"vs_{reference}"] = paired_differences(per_seed[(row["method"], row["scenario"])],
+                                                        per_seed[(reference, row["scenario"])])
+    return rows, episodes
 
 
 def markdown(rows: list[dict]) -> str:
@@ -115,63 +144,145 @@ def csv_text(rows: list[dict]) -> str:
     return f.getvalue()
 
 
-def _report(rows: list[dict], paths: dict, out: Path, json_path: Path | None, figures: bool) -> None:
-    """Print the table; write benchmark.md/.csv (and figures) in ``out``, the JSON to
-    ``json_path``: each file atomically, all serialised before the first is written."""
+def _report(rows: list[dict], methods: Mapping[str, Method], out: Path, json_path: Path | None,
+            figures: Callable[[], list[Path]] | None = None) -> None:
+    """Print the table; write benchmark.md/.csv in ``out`` and the JSON (results, and what
+    each method is) to ``json_path``, each file atomically, all serialised before the first
+    is written; then call ``figures`` (it writes them) and list its files."""
     table = markdown(rows)
     texts = {out / "benchmark.md": table + "\n", out / "benchmark.csv": csv_text(rows)}
     if json_path:
-        texts[json_path] = strict_json({"results": rows})
+        sources = {name: m.source for name, m in methods.items()}
+        texts[json_path] = strict_json({"results": rows, "methods": sources})
     print(table)
     for path, text in texts.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, text)
     if figures:
-        print("figures:", ", ".join(str(p) for p in benchmark_figures(rows, paths, out)))
+        print("figures:", ", ".join(str(p) for p in figures()))
     if json_path:
         print("json:", json_path)
 
 
-def _add_outputs(p, out: str) -> None:
+def _add_outputs(p: argparse.ArgumentParser, out: str) -> None:
     p.add_argument("--out", type=Path, default=Path(out), help="directory of benchmark.md/.csv (and figures)")
     p.add_argument("--json", type=Path, default=None, help="also write the results as JSON here")
 
 
-def _check_outputs(args) -> None:
-    """UsageError unless the outputs can be written (before any computation)."""
+def _add_policy_flags(p: argparse.ArgumentParser, which: str) -> None:
+    """--algo, --layer, --residual-base, --residual-scale: how to run ``which`` without a
+    sidecar (a sidecar's values win; the flags may not contradict them)."""
+    from formation_env.core import ACTION_LAYERS, RESIDUAL_BASES
+
+    g = p.add_argument_group(f"how to run {which} without a sidecar (the zip's path with .json, "
+                             "docs/sidecar.md); with one, they may only agree with it")
+    g.add_argument("--algo", choices=SB3_ALGOS, default=argparse.SUPPRESS,
+                   help="its SB3 algorithm (default: read from the zip's saved data, if it tells)")
+    g.add_argument("--layer", choices=ACTION_LAYERS, default=argparse.SUPPRESS,
+                   help="the action layer it acts in (default: none; required)")
+    g.add_argument("--residual-base", choices=RESIDUAL_BASES, default=argparse.SUPPRESS,
+                   help="--layer residual: the compensator under it (default: adaptive)")
+    g.add_argument("--residual-scale", type=positive_number, nargs=2, metavar=("U", "W"),
+                   default=argparse.SUPPRESS,
+                   help="--layer residual: its residual [m/s, rad/s] at |a| = 1 (default: 0.2 0.5)")
+
+
+def _policy_spec(args: argparse.Namespace) -> PolicySpec:
+    scale = getattr(args, "residual_scale", None)
+    return PolicySpec(getattr(args, "algo", None), getattr(args, "layer", None),
+                      getattr(args, "residual_base", None), tuple(scale) if scale else None)
+
+
+def _check_outputs(args: argparse.Namespace, policies: Collection[Path] = ()) -> None:
+    """UsageError unless the outputs can be written (before any computation), and --json is
+    neither one of the ``policies`` nor a sidecar of one (model.json beside model.zip)."""
     check_output_dir(args.out, "--out")
     if args.json:
         check_output_file(args.json, "--json")
+        for policy in policies:
+            if args.json.resolve() in (policy.resolve(), policy.with_suffix(".json").resolve()):
+                raise UsageError(f"--json {args.json}: that is {policy} or its sidecar; write the results "
+                                 "elsewhere")
+
+
+def parse_policies(entries: list[str]) -> dict[str, Path]:
+    """``--policy NAME=PATH`` entries as {NAME: PATH}; UsageError for a malformed entry, a
+    NAME used twice or taken by a built-in method, or a PATH that is no file."""
+    builtin = (*BASELINES, *LEARNED)
+    policies: dict[str, Path] = {}
+    for entry in entries:
+        name, sep, path = entry.partition("=")
+        if not sep or not path:
+            raise UsageError(f"--policy {entry!r}: give NAME=PATH, e.g. mine=model.zip")
+        if not _NAME.fullmatch(name):
+            raise UsageError(f"--policy {entry!r}: NAME must be letters, digits and _ . + - (not first), "
+                             "since it names table rows, JSON methods and figures")
+        if name in builtin:
+            raise UsageError(f"--policy {entry!r}: {name} is a built-in method ({', '.join(builtin)}); "
+                             "choose another name")
+        if name in policies:
+            raise UsageError(f"--policy {name} given twice; each NAME once")
+        if not Path(path).is_file():
+            raise UsageError(f"--policy {entry!r}: no such file {path} (an SB3 model zip)")
+        policies[name] = Path(path)
+    return policies
 
 
 def main(argv: list[str] | None = None) -> int:
     p = command_parser("formation-env benchmark", __doc__.split("\n")[0])
-    p.add_argument("--seeds", type=at_least(1), default=20, help="test seeds per scenario")
+    p.add_argument("--policy", action="append", metavar="NAME=PATH", default=argparse.SUPPRESS,
+                   help="repeatable: also benchmark the SB3 zip PATH as method NAME (default: none)")
+    p.add_argument("--no-shipped", action="store_true", help="leave out the shipped learned policies")
+    p.add_argument("--scenario", action="append", choices=SCENARIOS, default=argparse.SUPPRESS,
+                   help="repeatable: run only these (default: all; the first 2 with --quick)")
+    p.add_argument("--seeds", type=at_least(1), default=argparse.SUPPRESS,
+                   help="test seeds per scenario (default: 20; 3 with --quick)")
     _add_outputs(p, "out/benchmark")
     p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
-    p.add_argument("--quick", action="store_true", help="3 seeds, 2 scenarios (smoke test)")
+    p.add_argument("--quick", action="store_true",
+                   help="3 seeds, 2 scenarios, unless --seeds / --scenario say (a smoke test)")
+    _add_policy_flags(p, "a --policy zip")
     args = p.parse_args(argv)
-    _check_outputs(args)
-    methods = {b: b for b in BASELINES}
-    for name, path in LEARNED.items():
-        methods[name] = str(path)
-    scenarios = SCENARIOS[:2] if args.quick else SCENARIOS
-    rows, paths = run_benchmark(methods, scenarios, 3 if args.quick else args.seeds)
-    _report(rows, paths, args.out, args.json, not args.no_figures)
+    policies = parse_policies(getattr(args, "policy", []))
+    _check_outputs(args, [*policies.values(), *LEARNED.values()])
+    given = _policy_spec(args)
+    if given.given() and not policies:
+        raise UsageError(f"{', '.join(map(flag, given.given()))}: "
+                         "describe --policy zips, and no --policy was given")
+    methods: dict[str, Method] = {b: load_method(b) for b in BASELINES}
+    if not args.no_shipped:
+        methods.update({name: load_method(str(path), name) for name, path in LEARNED.items()})
+    methods.update({name: load_method(str(path), name, given) for name, path in policies.items()})
+    scenarios = tuple(dict.fromkeys(getattr(args, "scenario", SCENARIOS[:2] if args.quick else SCENARIOS)))
+    rows, episodes = run_benchmark(methods, scenarios, getattr(args, "seeds", 3 if args.quick else 20))
+    paper = {name: run for (name, sc), run in episodes.items() if sc == "paper"}
+    _report(rows, methods, args.out, args.json,
+            None if args.no_figures else lambda: benchmark_figures(rows, paper, args.out))
     return 0
 
 
 def main_evaluate(argv: list[str] | None = None) -> int:
-    p = command_parser("formation-env evaluate", "roll a saved policy or a baseline over scenarios and seeds")
-    p.add_argument("policy", help="none | fixed | adaptive | path/to/model.zip (with its .json sidecar)")
+    p = command_parser("formation-env evaluate", "roll a baseline or any SB3 policy zip over scenarios")
+    p.add_argument("policy", help="none | fixed | adaptive | path/to/model.zip (with its .json sidecar, "
+                   "or --layer and maybe --algo)")
     p.add_argument("--scenario", action="append", choices=list(ALL_SCENARIOS), default=argparse.SUPPRESS,
                    help=f"repeatable (default: {', '.join(SCENARIOS)})")
     p.add_argument("--seeds", type=at_least(1), default=20, help="formations (seeds) per scenario")
     p.add_argument("--seed0", type=at_least(0), default=TEST_SEED0, help="seed of formation 0")
+    p.add_argument("--plot", action="store_true",
+                   help="also write Fig. 3 style figures (trajectory, errors) of formation 0's episode on "
+                   "each scenario to --out: POLICY_SCENARIO_trajectory.png, POLICY_SCENARIO_errors.png")
     _add_outputs(p, "out/evaluate")
+    _add_policy_flags(p, "a POLICY zip")
     args = p.parse_args(argv)
-    _check_outputs(args)
-    scenarios = tuple(getattr(args, "scenario", SCENARIOS))
-    rows, paths = run_benchmark({Path(args.policy).stem: args.policy}, scenarios, args.seeds, args.seed0)
-    _report(rows, paths, args.out, args.json, figures=False)
+    _check_outputs(args, () if args.policy in BASELINES else [Path(args.policy)])
+    scenarios = tuple(dict.fromkeys(getattr(args, "scenario", SCENARIOS)))
+    name = Path(args.policy).stem
+    if args.policy not in BASELINES and name in BASELINES:  # a zip called adaptive.zip is not the baseline
+        name = Path(args.policy).name
+    methods = {name: load_method(args.policy, name, _policy_spec(args))}
+    rows, episodes = run_benchmark(methods, scenarios, args.seeds, args.seed0,
+                                   record=scenarios if args.plot else ())
+    _report(rows, methods, args.out, args.json,
+            (lambda: episode_figures(episodes, args.out, args.seed0)) if args.plot else None)
     return 0

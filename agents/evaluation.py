@@ -1,32 +1,64 @@
-"""Roll policies over scenarios and seeds: the shared engine of ``evaluate`` and ``benchmark``.
+"""Roll policies over scenarios and seeds: the shared engine of ``evaluate``, ``benchmark``
+and the validation of ``train``.
 
 A *method* is a baseline compensator (``none``, ``fixed``, ``adaptive``: the env's residual
 layer with a zero residual on that compensator, which is exactly the baseline) or a saved
-SB3 policy (its sidecar JSON says which action layer it was trained on). One rollout runs
-``num_seeds`` formations side by side in one VecEnv seeded ``seed0`` (formation k: seed0 + k),
-the same seeds for every method, so comparisons are paired. Each formation's first episode
-counts; later auto-reset episodes are ignored.
+SB3 policy: any SB3 zip of an algorithm with Box actions (SB3_ALGOS), told where it acts
+(algorithm, action layer, residual settings) by its sidecar JSON (docs/sidecar.md) or, for a
+zip without one, by :class:`PolicySpec` (the ``--algo``/``--layer``/... flags; the
+algorithm can also be read from SB3's saved data). One rollout runs ``num_seeds``
+formations side by side in one VecEnv seeded ``seed0`` (formation k: seed0 + k), the same
+seeds for every method, so comparisons are paired. Each formation's first episode counts;
+later auto-reset episodes are ignored.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+import json
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.train import ALGO_DEFAULTS, algo_class, check_choice
+from agents.stats import mean_ci95
+from agents.train import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
 from formation_env.cli import UsageError, read_json_object
 from formation_env.core import ACTION_LAYERS
 from formation_env.errors import FormationEnvError
 from formation_env.sb3 import make_vec_env
 
-__all__ = ["BASELINES", "TEST_SEED0", "Method", "load_method", "rollout"]
+__all__ = ["BASELINES", "PAIRED_METRICS", "TEST_SEED0", "Method", "PolicySpec", "flag", "load_method",
+           "paired_differences", "read_sidecar", "rollout", "zip_algorithms"]
 
 BASELINES = ("none", "fixed", "adaptive")
 TEST_SEED0 = 1_000_000  # test seeds: training uses 0.., validation 500,000..
 METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S", "RMSE_P", "RMSE_S", "effort")
+PAIRED_METRICS = ("IAE_P", "IAE_S")
+_RESIDUAL_ONLY = ("residual_base", "residual_scale")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What running a policy zip needs to know; None: not said (a sidecar's or the
+    default's value then)."""
+
+    algo: str | None = None
+    layer: str | None = None
+    residual_base: str | None = None
+    residual_scale: tuple[float, float] | None = None
+
+    def given(self) -> dict[str, Any]:
+        """The fields that are set."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+def flag(key: str) -> str:
+    """The command-line flag of a PolicySpec field."""
+    return "--" + key.replace("_", "-")
 
 
 @dataclass
@@ -36,57 +68,198 @@ class Method:
     name: str
     env_kwargs: dict[str, Any]
     model: Any = None  # SB3 model, or None for a zero residual (a baseline)
+    source: dict[str, Any] = field(default_factory=dict)  # what it is and where from (the JSON's "methods")
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions, one row per VecEnv slot."""
         if self.model is None:
             return np.zeros((obs.shape[0], 2), np.float32)
         action, _ = self.model.predict(obs, deterministic=True)
         return action
 
 
-def load_method(spec: str, name: str | None = None) -> Method:
-    """A baseline name or the path of an SB3 zip with its ``.json`` sidecar. UsageError if
-    the file or its sidecar is missing, malformed or names an unknown algorithm or layer,
-    if SB3 cannot load the zip, or if the model's spaces do not fit its sidecar's env."""
+def read_sidecar(path: Path) -> PolicySpec:
+    """The PolicySpec in the sidecar JSON at ``path`` (any format up to SIDECAR_FORMAT; its
+    ``config`` object: ``algo`` and ``layer`` required, the residual settings optional).
+    UsageError naming the file if it is missing, malformed or names an unknown algorithm or
+    layer. The residual settings are checked with the env, by :func:`load_method`."""
+    data = read_json_object(path, "sidecar")
+    fmt = data.get("format", 1)
+    if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt < 1:
+        raise UsageError(f"sidecar {path}: \"format\" must be an integer >= 1, got {fmt!r}")
+    if fmt > SIDECAR_FORMAT:
+        raise UsageError(f"sidecar {path}: format {fmt} is newer than this formation-env reads "
+                         f"(up to {SIDECAR_FORMAT}); upgrade formation-env")
+    cfg = data.get("config")
+    if not isinstance(cfg, dict):
+        raise UsageError(f"sidecar {path}: no \"config\" object (written by formation-env train?)")
+    for key, known in (("algo", SB3_ALGOS), ("layer", ACTION_LAYERS)):
+        if key not in cfg:
+            raise UsageError(f"sidecar {path}: \"config\" has no \"{key}\" (one of {', '.join(known)})")
+    try:
+        algo = check_choice("algo", cfg["algo"], SB3_ALGOS)
+        layer = check_choice("layer", cfg["layer"], ACTION_LAYERS)
+    except FormationEnvError as exc:
+        raise UsageError(f"sidecar {path}: {exc}") from exc
+    scale = cfg.get("residual_scale")
+    if isinstance(scale, list):  # JSON has no tuples; a bad one stays as it is for the env to name
+        scale = tuple(scale)
+    return PolicySpec(algo, layer, cfg.get("residual_base"), scale)
+
+
+def zip_algorithms(path: Path) -> tuple[str, ...]:
+    """The SB3 algorithms that save a zip like ``path``, the likeliest first; () if its
+    saved data does not tell. Read from the zip's ``data`` member (the JSON that
+    ``stable_baselines3.common.save_util.load_from_zip_file`` decodes; read here as plain
+    JSON, nothing unpickled): SB3 stores no algorithm name, but its policy class's module
+    and the hyperparameters it keeps do: PPO and A2C share ActorCriticPolicy (only PPO keeps
+    clip_range), SAC has its SACPolicy, TD3 and DDPG share TD3Policy (DDPG is TD3 with
+    policy_delay 1, target_noise_clip 0 and target_policy_noise 0.1; either class runs
+    either's policy). UsageError if ``path`` is not an SB3 zip."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+        raise UsageError(f"not a Stable-Baselines3 model zip ({type(exc).__name__}: {exc})") from exc
+    policy = data.get("policy_class") if isinstance(data, dict) else None
+    module = policy.get("__module__") if isinstance(policy, dict) else None
+    if module == "stable_baselines3.common.policies":
+        return ("ppo",) if "clip_range" in data else ("a2c",) if "vf_coef" in data else ()
+    if module == "stable_baselines3.sac.policies":
+        return ("sac",)
+    if module == "stable_baselines3.td3.policies":
+        ddpg_settings = {"policy_delay": 1, "target_noise_clip": 0.0, "target_policy_noise": 0.1}
+        ddpg = all(data.get(k) == v for k, v in ddpg_settings.items())
+        return ("ddpg", "td3") if ddpg else ("td3", "ddpg")
+    return ()
+
+
+def _resolve(path: Path, given: PolicySpec) -> tuple[PolicySpec, str]:
+    """The zip's PolicySpec from its sidecar (``given`` may fill what it leaves open, but
+    not contradict it) or from ``given`` alone; and where it came from (for messages)."""
+    sidecar = path.with_suffix(".json")
+    if not sidecar.is_file():
+        if given.layer != "residual":
+            wrong = [flag(k) for k in _RESIDUAL_ONLY if getattr(given, k) is not None]
+            if wrong and given.layer:
+                raise UsageError(f"{' and '.join(wrong)}: for --layer residual only, not {given.layer}")
+        return given, "the flags"
+    own = read_sidecar(sidecar)
+    for key, value in given.given().items():
+        theirs = getattr(own, key)
+        if key in _RESIDUAL_ONLY and own.layer != "residual":
+            raise UsageError(f"{flag(key)}: for the residual layer only; sidecar {sidecar} says layer "
+                             f"{own.layer}")
+        if theirs is not None and theirs != value:
+            shown = " ".join(map(str, value)) if isinstance(value, tuple) else value
+            raise UsageError(f"{flag(key)} {shown} contradicts sidecar {sidecar} ({key} "
+                             f"{json.dumps(theirs)}); drop the flag (the sidecar says how it was trained)")
+    filled = {k: v for k, v in given.given().items() if getattr(own, k) is None}
+    return dataclasses.replace(own, **filled), f"sidecar {sidecar}"
+
+
+def _check_spaces(model: Any, env: Any, path: Path, layer: str, origin: str) -> None:
+    """UsageError unless the model's observations have the env's shape and its actions are
+    the env's exact Box (SB3 maps a policy's outputs into the model's own bounds)."""
+    from gymnasium import spaces
+
+    for what in ("observation_space", "action_space"):
+        want, got = getattr(env, what), getattr(model, what)
+        if not isinstance(got, spaces.Box):
+            problem = f"its {what} is {got}, not a Box"
+        elif got.shape != want.shape:
+            problem = f"its {what} has shape {got.shape}"
+        elif what == "action_space" and not (np.array_equal(got.low, want.low)
+                                             and np.array_equal(got.high, want.high)):
+            problem = f"its action_space is {got}"
+        else:
+            continue
+        fits = [other for other in ACTION_LAYERS if other != layer and what == "observation_space"
+                and make_vec_env(1, action_layer=other).observation_space.shape == got.shape]
+        raise UsageError(f"policy {path}: {problem}, but the {layer} layer ({origin}) gives {want}"
+                         + (f"; it fits the {fits[0]} layer" if fits else ""))
+
+
+def load_method(spec: str, name: str | None = None, given: PolicySpec | None = None) -> Method:
+    """A baseline name or the path of an SB3 zip. The zip's algorithm, layer and residual
+    settings come from its ``.json`` sidecar if it has one (``given``, the flags, may only
+    agree with it or fill what it leaves open), else from ``given`` (``layer`` required;
+    ``algo`` unless :func:`zip_algorithms` tells it). UsageError, before anything runs, if
+    the file is missing, its sidecar malformed, a required setting missing, the algorithm
+    at odds with the zip's saved data, the zip not loadable, or the model's observation or
+    action space not the env's of its layer."""
+    given = given or PolicySpec()
     if spec in BASELINES:
-        return Method(spec, {"action_layer": "residual", "residual_base": spec})
+        if given.given():
+            raise UsageError(f"{', '.join(map(flag, given.given()))}: for a policy zip; {spec} is a baseline")
+        return Method(spec, {"action_layer": "residual", "residual_base": spec}, source={"baseline": spec})
     path = Path(spec)
     if not path.is_file():
         raise UsageError(f"no policy {spec!r}: give one of {', '.join(BASELINES)} or an SB3 .zip path")
-    sidecar = path.with_suffix(".json")
-    if not sidecar.is_file():
-        raise UsageError(f"{path} has no sidecar {sidecar.name} (written by formation-env train)")
-    cfg = read_json_object(sidecar, "sidecar").get("config")
-    if not isinstance(cfg, dict):
-        raise UsageError(f"sidecar {sidecar}: no \"config\" object (written by formation-env train?)")
+    resolved, origin = _resolve(path, given)
+    as_algo = f" as {resolved.algo}" if resolved.algo else ""
     try:
-        algo = check_choice("algo", cfg.get("algo"), ALGO_DEFAULTS)
-        kwargs: dict[str, Any] = {"action_layer": check_choice("layer", cfg.get("layer"), ACTION_LAYERS)}
-        if kwargs["action_layer"] == "residual":
-            kwargs.update(residual_base=cfg.get("residual_base"), residual_scale=cfg.get("residual_scale"))
+        known = zip_algorithms(path)
+    except UsageError as exc:
+        raise UsageError(f"cannot load policy {path}{as_algo}: {exc}") from exc
+    missing = []
+    if resolved.layer is None:
+        missing.append(f"--layer ({' | '.join(ACTION_LAYERS)}: where it acts)")
+    if resolved.algo is None and not known:
+        missing.append(f"--algo ({' | '.join(SB3_ALGOS)}; its saved data does not tell)")
+    if missing:
+        raise UsageError(f"{path} has no sidecar {path.with_suffix('.json').name}: give "
+                         f"{' and '.join(missing)}, or write the sidecar (docs/sidecar.md)")
+    algo_from = origin
+    if resolved.algo is None:
+        resolved, algo_from = dataclasses.replace(resolved, algo=known[0]), "the zip's saved data"
+    elif known and resolved.algo not in known:
+        raise UsageError(f"policy {path}: algo {resolved.algo} ({origin}), but its saved data is that of a "
+                         f"{' or '.join(known)} model")
+    kwargs: dict[str, Any] = {"action_layer": resolved.layer}
+    if resolved.layer == "residual":
+        kwargs.update({k: getattr(resolved, k) for k in _RESIDUAL_ONLY if getattr(resolved, k) is not None})
+    try:
         env = make_vec_env(1, **kwargs)  # checks the settings; the spaces the model must have
     except (FormationEnvError, TypeError, ValueError) as exc:
-        raise UsageError(f"sidecar {sidecar}: {exc}") from exc
+        raise UsageError(f"{origin}: {exc}") from exc
     try:
-        model = algo_class(algo).load(path, device="cpu")
+        model = algo_class(resolved.algo).load(path, device="cpu")
     except Exception as exc:  # whatever a truncated, corrupt or foreign zip makes SB3 raise
-        raise UsageError(f"cannot load policy {path} as {algo}: {type(exc).__name__}: {exc}") from exc
-    for what in ("observation_space", "action_space"):
-        want, got = getattr(env, what).shape, getattr(model, what).shape
-        if want != got:
-            raise UsageError(f"policy {path}: its {what} has shape {got}, but the {kwargs['action_layer']} "
-                             f"layer of its sidecar gives {want}")
-    return Method(name or path.stem, kwargs, model)
+        raise UsageError(f"cannot load policy {path} as {resolved.algo}: "
+                         f"{type(exc).__name__}: {exc}") from exc
+    _check_spaces(model, env, path, resolved.layer, origin)
+    if resolved.layer == "residual":  # the values in force, defaults included, for the record
+        kwargs.update(residual_base=env.core.residual_base, residual_scale=env.core.residual_scale.tolist())
+    source = {"path": str(path), "algo": resolved.algo, "env": kwargs, "settings_from": origin,
+              "algo_from": algo_from}
+    return Method(name or path.stem, kwargs, model, source)
+
+
+def paired_differences(own: Mapping[str, np.ndarray], reference: Mapping[str, np.ndarray],
+                       metrics: tuple[str, ...] = PAIRED_METRICS) -> dict[str, dict[str, float]]:
+    """Mean and 95 % half-width of the per-seed differences own - reference of each metric
+    (both from :func:`rollout` on the same seeds): the pairing removes the seed-to-seed
+    spread that dominates the unpaired intervals."""
+    out = {}
+    for m in metrics:
+        a, b = np.asarray(own[m], np.float64), np.asarray(reference[m], np.float64)
+        if a.shape != b.shape:
+            raise ValueError(f"{m}: {a.shape} values against {b.shape}; paired runs have the same seeds")
+        out[m] = dict(zip(("mean", "ci95"), mean_ci95(a - b), strict=True))
+    return out
 
 
 def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TEST_SEED0,
             record: bool = False) -> dict[str, Any]:
     """Per-seed metrics (arrays (num_seeds,)) of one method on one scenario.
 
-    Returns METRICS arrays, ``failure`` (bool array: collision or divergence), and with
-    ``record`` the first episode of formation 0 as ``run``: a
-    :class:`baselines.reproduce.Run` (t, q, q_des, q_err, robot positions, v, v_ref; the
-    measured signals), which :mod:`baselines.figures` draws as the paper's Fig. 3.
+    Returns METRICS arrays, ``failure`` (bool array: collision or divergence), ``return``
+    (the formation's mean over its robots of their episode returns: the mean of these is
+    SB3's mean slot return), ``length`` (steps), and with ``record`` the first episode of
+    formation 0 as ``run``: a :class:`baselines.reproduce.Run` (t, q, q_des, q_err, robot
+    positions, v, v_ref; the measured signals), which :mod:`baselines.figures` draws as the
+    paper's Fig. 3.
     """
     venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
     venv.seed(seed0)
@@ -95,6 +268,7 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     done_once = np.zeros(n, bool)
     out: dict[str, np.ndarray] = {m: np.zeros(n) for m in METRICS}
     failure = np.zeros(n, bool)
+    returns, lengths = np.zeros(n), np.zeros(n, np.int64)
     trace: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "q_des", "q_err", "pose", "velocity",
                                                           "v_ref")}
     while not done_once.all():
@@ -102,16 +276,19 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
             s = venv.core.signals
             for key, values in trace.items():
                 values.append(np.array(s[key][0]))
-        obs, _, dones, infos = venv.step(method.act(obs))
+        obs, rewards, dones, infos = venv.step(method.act(obs))
         if record and not done_once[0]:
             trace["v_ref"][-1] = np.array(venv.core.signals["v_ref"][0])  # what this step applied
+        running = ~done_once
+        returns[running] += rewards.reshape(n, 3).mean(axis=1)[running]
+        lengths[running] += 1
         for k in np.flatnonzero(dones[::3] & ~done_once):
             info = infos[3 * k]
             for m in METRICS:
                 out[m][k] = info["episode_metrics"][m]
             failure[k] = not info["TimeLimit.truncated"]
             done_once[k] = True
-    result: dict[str, Any] = {**out, "failure": failure}
+    result: dict[str, Any] = {**out, "failure": failure, "return": returns, "length": lengths}
     if record:
         from baselines.reproduce import Run
 

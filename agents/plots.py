@@ -1,16 +1,19 @@
 """The benchmark's figures: per-metric bars over scenarios, the paper scenario's
-trajectories (the paper's Fig. 3 panels, one per method) and error norms. matplotlib is
-imported here only; every PNG is written atomically (baselines.figures.save)."""
+trajectories (the paper's Fig. 3 panels, one per method) and error norms; and evaluate's
+Fig. 3 pair of one episode per method and scenario. matplotlib is imported here only; every
+PNG is written atomically (baselines.figures.save)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from baselines.figures import save, trajectory_panel
+from baselines.figures import save, trajectory_panel, write_episode
 
-__all__ = ["METRIC_LABELS", "benchmark_figures"]
+__all__ = ["METRIC_LABELS", "benchmark_figures", "episode_figures"]
 
 #: What each plotted metric is (y-axis labels): Table I's indexes, RMSE, and the effort.
 METRIC_LABELS = {
@@ -78,4 +81,19 @@ def benchmark_figures(rows: list[dict], runs: dict, out: Path) -> list[Path]:
     for ax in axes:
         ax.grid(alpha=0.3)
     files.append(save(fig, out / "errors_paper.png", dpi=110))
+    return files
+
+
+def episode_figures(episodes: Mapping[tuple[str, str], Any], out: Path, seed: int) -> list[Path]:
+    """The paper's Fig. 3 pair of each recorded episode (``{(method, scenario):
+    baselines.reproduce.Run}``, formation 0 seeded ``seed``), drawn by the same code as
+    ``formation-env reproduce`` (baselines.figures.write_episode):
+    OUT/<method>_<scenario>_trajectory.png and OUT/<method>_<scenario>_errors.png."""
+    files: list[Path] = []
+    for (method, scenario), run in episodes.items():
+        label = (f"by {method}, {scenario} scenario, seed {seed} (IAE_P {run.metrics['IAE_P']:.2f}, "
+                 f"IAE_S {run.metrics['IAE_S']:.2f})")
+        stem = Path(out) / f"{method}_{scenario}"
+        files += write_episode(run, label, stem.with_name(stem.name + "_trajectory.png"),
+                               stem.with_name(stem.name + "_errors.png"))
     return files

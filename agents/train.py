@@ -1,18 +1,25 @@
 """Train a learned compensation layer with Stable-Baselines3.
 
     formation-env train --algo ppo --layer residual [--timesteps N] [--seed S] [--out DIR]
-                        [--config FILE.json] [--num-envs N] [--overwrite] [--progress]
+                        [--config FILE.json] [--num-envs N] [--eval-every N] [--scenario NAME]
+                        [--residual-base B] [--residual-scale U W] [--overwrite] [--progress]
 
 The policy is shared by the three robots (each robot one VecEnv slot, see
 formation_env.sb3). It trains on the ``train`` scenario (random trajectories and shapes,
-theta +-40 %, payloads, noise) and is evaluated periodically on a validation copy of the
-same distribution with seeds of its own; the held-out test scenarios are never used here.
+theta +-40 %, payloads, noise; ``--scenario`` for another) and is validated on fixed
+episodes of the same scenario with seeds of its own (from 500,000): at step 0 (the
+untrained policy), every ``--eval-every`` robot-slot steps and on the final model, each
+printed as ``eval @ T: mean return R; IAE_P+IAE_S E``. The held-out test seeds are never
+used here. The budget is rounded up to whole SB3 collection rounds (SB3 stops only between
+them), so the run, the progress bar and the records end at the same step.
 Outputs in DIR (a new or empty directory; ``--overwrite`` empties a used one, so two runs
-never mix): ``best_model.zip`` (best validation return; the final model if no evaluation
-ran, as its sidecar says), ``final_model.zip``, checkpoints, TensorBoard logs (``tb/``),
-``evaluations.npz``, and beside each model its sidecar JSON (exact command, config,
-versions, seed, timesteps done). Every file is written atomically. Ctrl-C stops cleanly:
-the model so far is saved as ``final_model.zip`` (sidecar ``"interrupted": true``), exit 130.
+never mix): ``best_model.zip`` (best validation return; the final model if no validation
+gave a finite one, as its sidecar says), ``final_model.zip``, ``checkpoints/``, TensorBoard
+logs (``tb/``), ``evaluations.npz``, and beside every model (checkpoints too) its sidecar
+JSON (docs/sidecar.md: algorithm, layer and env settings, command, config, versions, the
+model's timesteps, the validations so far), written just before its zip, so that any model
+of the run can be evaluated. Every file is written atomically. Ctrl-C stops cleanly: the
+model so far is saved as ``final_model.zip`` (sidecar ``"interrupted": true``), exit 130.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ import argparse
 import copy
 import dataclasses
 import inspect
+import math
 import platform
 import shlex
 import shutil
@@ -32,15 +40,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from formation_env.cli import UsageError, at_least, check_output_dir, command_parser, read_json_object
+from formation_env.cli import (
+    UsageError,
+    at_least,
+    check_output_dir,
+    command_parser,
+    positive_number,
+    read_json_object,
+)
 from formation_env.errors import ConfigError, FormationEnvError
 from formation_env.files import atomic_path, atomic_write_json, finite_or_none
 from formation_env.validation import config_int, config_real
 
-__all__ = ["TrainConfig", "TrainingInterrupted", "algo_class", "check_choice", "main", "train"]
+__all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", "algo_class", "check_choice",
+           "main", "train"]
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
 LAYERS = ("compensation", "residual")
+#: SB3 algorithms whose policies act in a Box (the env's actions): ``train`` runs those of
+#: ALGO_DEFAULTS, ``evaluate`` and ``benchmark`` load any of them.
+SB3_ALGOS = ("ppo", "sac", "a2c", "td3", "ddpg")
+#: The sidecar's "format" (docs/sidecar.md); sidecars without one are format 1.
+SIDECAR_FORMAT = 2
 #: TrainConfig's integer fields and their minimum (checkpoints 0: none).
 _COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
            "checkpoints": 0, "torch_threads": 1}
@@ -57,10 +78,11 @@ def check_choice(name: str, value: object, known: Collection[str]) -> str:
 
 
 def algo_class(algo: str) -> type:
-    """The SB3 class of ``algo`` (a key of ALGO_DEFAULTS)."""
-    from stable_baselines3 import PPO, SAC
+    """The SB3 class of ``algo`` (one of SB3_ALGOS), or ConfigError."""
+    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 
-    return {"ppo": PPO, "sac": SAC}[check_choice("algo", algo, ALGO_DEFAULTS)]
+    classes = {"ppo": PPO, "sac": SAC, "a2c": A2C, "td3": TD3, "ddpg": DDPG}
+    return classes[check_choice("algo", algo, SB3_ALGOS)]
 
 
 def _check_keywords(label: str, given: dict[str, Any], func: Callable, owner: str,
@@ -183,9 +205,10 @@ def _versions() -> dict[str, str]:
 
 
 def sidecar(cfg: TrainConfig, command: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The record written beside a model: command, config, versions, seed (and ``extra``)."""
-    return {"command": "formation-env train " + shlex.join(command), "config": dataclasses.asdict(cfg),
-            "versions": _versions(), "seed": cfg.seed, **(extra or {})}
+    """The run's record written beside each of its models: format, command, config,
+    versions, seed (and ``extra``); :class:`_Sidecars` adds each model's own fields."""
+    return {"format": SIDECAR_FORMAT, "command": "formation-env train " + shlex.join(command),
+            "config": dataclasses.asdict(cfg), "versions": _versions(), "seed": cfg.seed, **(extra or {})}
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -200,6 +223,26 @@ def save_model(model: Any, path: Path) -> None:
     """``model.save(path)`` atomically."""
     with atomic_path(path) as tmp:
         model.save(tmp)
+
+
+class _Sidecars:
+    """The run's record and its validations so far; writes each model's sidecar
+    (docs/sidecar.md) beside its zip."""
+
+    def __init__(self, record: dict[str, Any]) -> None:
+        self.record = record
+        self.evaluations: list[dict[str, Any]] = []
+
+    def write(self, path: Path, kind: str, timesteps: int, **extra: Any) -> None:
+        """The sidecar of the model at ``path`` (``kind``: best, final or checkpoint)."""
+        atomic_write_json(path.with_suffix(".json"), {
+            **self.record, "model": {"kind": kind, "timesteps": int(timesteps)},
+            "evaluations": list(self.evaluations), **extra})
+
+    def save(self, model: Any, path: Path, kind: str, **extra: Any) -> None:
+        """The sidecar, then the zip (each atomically): a zip never lacks its sidecar."""
+        self.write(path, kind, model.num_timesteps, **extra)
+        save_model(model, path)
 
 
 def _check_run_dir(out: Path, overwrite: bool) -> None:
@@ -234,72 +277,134 @@ def _monitored(venv: Any) -> Any:
     return venv if venv.env_is_wrapped(Monitor)[0] else VecMonitor(venv)
 
 
-def _callbacks(cfg: TrainConfig, eval_env: Any, out: Path, slots: int) -> list:
-    """An EvalCallback and checkpoints, both writing their files atomically."""
-    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+def _round_size(model: Any) -> int:
+    """Slot steps of one SB3 collection round of ``model``: learn() checks its budget only
+    between rounds (n_steps per slot on-policy, train_freq steps per slot off-policy; a
+    train_freq in episodes has no fixed size: one slot step)."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
-    class Evaluation(EvalCallback):
-        """EvalCallback that saves best_model.zip and evaluations.npz atomically (SB3's own
-        saves write in place: a Ctrl-C there would leave a truncated zip)."""
+    if isinstance(model, OnPolicyAlgorithm):
+        return model.n_steps * model.n_envs
+    freq = model.train_freq
+    return model.n_envs * (freq.frequency if freq.unit == TrainFrequencyUnit.STEP else 1)
+
+
+class _Periodic:
+    """Mixin of the callbacks below: ``fire()`` at the first collection round that starts
+    past every ``every`` slot steps, and at the end of training. A round starts after SB3's
+    update from the previous one, so the model fired on at T timesteps has learnt from all T
+    (SB3's own EvalCallback fires mid-round, on the policy before that round's update)."""
+
+    every: int
+    next: int
+    model: Any
+
+    def fire(self) -> None:
+        raise NotImplementedError
+
+    def _on_rollout_start(self) -> None:
+        steps = self.model.num_timesteps
+        if steps >= self.next:
+            self.next = (steps // self.every + 1) * self.every
+            self.fire()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self.fire()
+
+
+def _callbacks(cfg: TrainConfig, out: Path, sidecars: _Sidecars, budget: int,
+               log: Callable[[str], None]) -> list:
+    """The validation (best model, evaluations.npz, the sidecars' "evaluations") and the
+    checkpoints, every file written atomically."""
+    import numpy as np
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.evaluation import Method, rollout
+
+    env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
+
+    class Validation(_Periodic, BaseCallback):
+        """The same validation episodes every time (seeds from VALIDATION_SEED), so the best
+        model is picked by policy, not by how hard that evaluation's episodes happened to be.
+        Runs at step 0 too: the untrained policy is the reference every later one must beat."""
 
         def __init__(self) -> None:
-            super().__init__(eval_env, n_eval_episodes=3 * cfg.eval_episodes,
-                             eval_freq=max(1, cfg.eval_every // slots), log_path=str(out),
-                             deterministic=True, verbose=0)
+            super().__init__()
+            self.every = self.next = cfg.eval_every
             self.best_saved: tuple[float, int] | None = None  # (mean return, timesteps) of best_model.zip
+            self.per_seed: dict[str, list] = {"timesteps": [], "results": [], "ep_lengths": [], "IAE_P": [],
+                                              "IAE_S": []}
 
-        def _on_step(self) -> bool:
-            if self.n_calls % self.eval_freq:
-                return super()._on_step()
-            best = self.best_mean_reward
-            with atomic_path(out / "evaluations.npz") as tmp:
-                self.log_path = str(tmp)  # where SB3's np.savez writes (the name ends in .npz)
-                go_on = super()._on_step()
-            if self.best_mean_reward > best:
-                save_model(self.model, out / "best_model.zip")
-                self.best_saved = (self.best_mean_reward, self.num_timesteps)
-            return go_on
+        def _on_training_start(self) -> None:
+            self.fire()
 
-    class Checkpoints(BaseCallback):
-        """CheckpointCallback's files (PREFIX_N_steps.zip), written atomically."""
+        def fire(self) -> None:
+            steps = int(self.model.num_timesteps)  # self.num_timesteps is only updated by steps
+            runs = rollout(Method("validation", env_kwargs, self.model), cfg.scenario, cfg.eval_episodes,
+                           VALIDATION_SEED)
+            reward, iae_p, iae_s = (float(np.mean(runs[k])) for k in ("return", "IAE_P", "IAE_S"))
+            sidecars.evaluations.append({
+                "timesteps": steps, "mean_reward": finite_or_none(reward), "IAE_P": finite_or_none(iae_p),
+                "IAE_S": finite_or_none(iae_s), "failure_rate": float(np.mean(runs["failure"]))})
+            values = {"timesteps": steps, "results": runs["return"], "ep_lengths": runs["length"],
+                      "IAE_P": runs["IAE_P"], "IAE_S": runs["IAE_S"]}
+            for key, value in values.items():
+                self.per_seed[key].append(value)
+            with atomic_path(out / "evaluations.npz") as tmp:  # EvalCallback's keys, and the IAEs
+                np.savez(tmp, **{k: np.array(v) for k, v in self.per_seed.items()})
+            best = math.isfinite(reward) and (self.best_saved is None or reward > self.best_saved[0])
+            if best:
+                sidecars.save(self.model, out / "best_model.zip", "best")
+                self.best_saved = (reward, steps)
+            for key, value in (("mean_reward", reward), ("IAE_P", iae_p), ("IAE_S", iae_s)):
+                self.logger.record(f"eval/{key}", value)
+            self.logger.dump(steps)
+            log(f"eval @ {steps}: mean return {reward:.4g}; IAE_P+IAE_S {iae_p + iae_s:.4g} "
+                f"(IAE_P {iae_p:.4g}, IAE_S {iae_s:.4g}; {cfg.eval_episodes} validation seed"
+                f"{'s' if cfg.eval_episodes > 1 else ''})"
+                + (", best so far" if best else ""))
+
+    class Checkpoints(_Periodic, BaseCallback):
+        """CheckpointCallback's files (PREFIX_N_steps.zip), each with its sidecar."""
 
         def __init__(self, every: int) -> None:
             super().__init__()
-            self.every = every
+            self.every = self.next = every
 
-        def _on_step(self) -> bool:
-            if self.n_calls % self.every == 0:
-                (out / "checkpoints").mkdir(exist_ok=True)
-                name = f"{cfg.algo}_{cfg.layer}_{self.num_timesteps}_steps.zip"
-                save_model(self.model, out / "checkpoints" / name)
-            return True
+        def fire(self) -> None:
+            (out / "checkpoints").mkdir(exist_ok=True)
+            name = f"{cfg.algo}_{cfg.layer}_{self.model.num_timesteps}_steps.zip"
+            sidecars.save(self.model, out / "checkpoints" / name, "checkpoint")
 
-    callbacks: list = [Evaluation()]
+    callbacks: list = [Validation()]
     if cfg.checkpoints:
-        callbacks.append(Checkpoints(max(1, cfg.timesteps // cfg.checkpoints // slots)))
+        callbacks.append(Checkpoints(max(1, budget // cfg.checkpoints)))
     return callbacks
 
 
 def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progress: bool = False,
-          overwrite: bool = False) -> Path:
+          overwrite: bool = False, log: Callable[[str], None] | None = None) -> Path:
     """Run one training; returns the path of the best model zip.
 
     The config (types, ranges, SB3 arguments), the env settings, the algorithm's arguments
     and ``out`` (new or empty; with ``overwrite`` emptied) are all checked before anything
-    is written: ConfigError / UsageError. On Ctrl-C the model so far is saved with its
+    is written: ConfigError / UsageError. ``log`` gets the validation lines (and the note
+    of a rounded budget); None: silent. On Ctrl-C the model so far is saved with its
     sidecar and :class:`TrainingInterrupted` raised.
     """
     import torch
 
     from formation_env.sb3 import make_vec_env
 
+    log = log or (lambda line: None)
     cfg = cfg.validated()
     _check_run_dir(out, overwrite)
     try:
         venv = _monitored(make_vec_env(cfg.num_envs, **cfg.env_kwargs()))
-        # the same validation episodes at every evaluation: the best model is picked by
-        # policy, not by how hard that evaluation's random episodes happened to be
-        eval_env = _monitored(make_vec_env(cfg.eval_episodes, eval_seed=VALIDATION_SEED, **cfg.env_kwargs()))
     except (FormationEnvError, ValueError) as exc:
         raise ConfigError(f"env settings rejected: {exc}") from exc
     kwargs = {**ALGO_DEFAULTS[cfg.algo], **cfg.algo_kwargs}
@@ -312,45 +417,53 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
                     tensorboard_log=str(out / "tb"), **copy.deepcopy(kwargs))
     except (TypeError, ValueError, AssertionError) as exc:
         raise ConfigError(f"algo_kwargs rejected by {cls.__name__}: {type(exc).__name__}: {exc}") from exc
+    size = _round_size(model)
+    budget = -(-cfg.timesteps // size) * size
+    if budget != cfg.timesteps:
+        log(f"timesteps {cfg.timesteps} rounded up to {budget}: whole SB3 collection rounds of {size} "
+            "slot steps (it stops only between them)")
     _empty_run_dir(out, overwrite)
-    callbacks = _callbacks(cfg, eval_env, out, venv.num_envs)
+    sidecars = _Sidecars(sidecar(cfg, command or [], {
+        # the defaults as they were for this run, so the record survives a change of defaults
+        "resolved": {"algo_kwargs": kwargs, "reward": dataclasses.asdict(cfg.env_kwargs()["reward"])}}))
+    callbacks = _callbacks(cfg, out, sidecars, budget, log)
     start = time.perf_counter()
     interrupted = False
     try:
-        model.learn(cfg.timesteps, callback=callbacks, progress_bar=progress,
-                    tb_log_name=f"{cfg.algo}_{cfg.layer}")
+        model.learn(budget, callback=callbacks, progress_bar=progress, tb_log_name=f"{cfg.algo}_{cfg.layer}")
     except KeyboardInterrupt:
         interrupted = True  # keep what was learnt: saved below, then re-raised
     minutes = (time.perf_counter() - start) / 60
     final, best = out / "final_model.zip", out / "best_model.zip"
-    save_model(model, final)
-    evaluation = callbacks[0]
-    if evaluation.best_saved is None:  # deliberately, into the fresh directory, and said so
-        save_model(model, best)
-        ran = "no evaluation ran" if not evaluation.evaluations_timesteps else "no finite evaluation return"
-        best_reward, source = None, f"final ({ran})"
+    validation = callbacks[0]
+    if validation.best_saved is None:
+        ran = "no evaluation ran" if not sidecars.evaluations else "no finite evaluation return"
+        best_reward, best_steps, source = None, model.num_timesteps, f"final ({ran})"
     else:
-        best_reward, steps = evaluation.best_saved
-        source = f"evaluation at {steps} timesteps"
-    meta = sidecar(cfg, command or [], {
-        "train_minutes": round(minutes, 2),
-        "timesteps_done": int(model.num_timesteps),
-        "interrupted": interrupted,
-        "evaluations": len(evaluation.evaluations_timesteps),
-        "best_mean_reward": finite_or_none(best_reward),
-        "best_model_source": source,
-        # the defaults as they were for this run, so the record survives a change of defaults
-        "resolved": {"algo_kwargs": kwargs,
-                     "reward": dataclasses.asdict(cfg.env_kwargs()["reward"])},
-    })
-    for path in (final, best):
-        atomic_write_json(path.with_suffix(".json"), meta)
+        best_reward, best_steps = validation.best_saved
+        source = f"evaluation at {best_steps} timesteps"
+    run = {"train_minutes": round(minutes, 2), "timesteps_done": int(model.num_timesteps),
+           "interrupted": interrupted, "best_mean_reward": finite_or_none(best_reward),
+           "best_model_source": source}
+    sidecars.save(model, final, "final", **run)
+    if validation.best_saved is None:  # deliberately, into the fresh directory, and said so
+        sidecars.save(model, best, "best", **run)
+    else:  # the zip is the one saved at its evaluation; its sidecar now has the run's summary
+        sidecars.write(best, "best", best_steps, **run)
     if interrupted:
         raise TrainingInterrupted(final, int(model.num_timesteps))
     return best
 
 
+#: The flags that override --config fields (TrainConfig field names).
+_FLAGS = ("algo", "layer", "timesteps", "num_envs", "seed", "eval_every", "scenario", "residual_base",
+          "residual_scale")
+
+
 def main(argv: list[str] | None = None) -> int:
+    from formation_env.core import RESIDUAL_BASES
+    from formation_env.scenarios import SCENARIOS
+
     argv = sys.argv[1:] if argv is None else list(argv)
     d = TrainConfig()
     p = command_parser("formation-env train", __doc__.split("\n")[0])
@@ -359,11 +472,24 @@ def main(argv: list[str] | None = None) -> int:
                    help=from_config.format(d.algo))
     p.add_argument("--layer", choices=LAYERS, default=argparse.SUPPRESS, help=from_config.format(d.layer))
     p.add_argument("--timesteps", type=at_least(1), default=argparse.SUPPRESS,
-                   help="robot-slot steps " + from_config.format(d.timesteps))
+                   help="robot-slot steps, rounded up to whole SB3 collection rounds "
+                   + from_config.format(d.timesteps))
     p.add_argument("--num-envs", type=at_least(1), default=argparse.SUPPRESS,
                    help="formations per VecEnv " + from_config.format(d.num_envs))
     p.add_argument("--seed", type=at_least(0, below=2**32), default=argparse.SUPPRESS,
                    help=from_config.format(d.seed))
+    p.add_argument("--eval-every", type=at_least(1), default=argparse.SUPPRESS, metavar="N",
+                   help="validate every N robot-slot steps, besides at step 0 and at the end "
+                   + from_config.format(d.eval_every))
+    p.add_argument("--scenario", choices=list(SCENARIOS), default=argparse.SUPPRESS,
+                   help="training and validation scenario (the test_* ones are the benchmark's held-out "
+                   "scenarios) " + from_config.format(d.scenario))
+    p.add_argument("--residual-base", choices=RESIDUAL_BASES, default=argparse.SUPPRESS,
+                   help="--layer residual: the compensator under it " + from_config.format(d.residual_base))
+    p.add_argument("--residual-scale", type=positive_number, nargs=2, metavar=("U", "W"),
+                   default=argparse.SUPPRESS,
+                   help="--layer residual: residual [m/s, rad/s] at |a| = 1 "
+                   + from_config.format(" ".join(map(str, d.residual_scale))))
     p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
                    help="JSON object of TrainConfig fields (default: none)")
     p.add_argument("--out", type=Path, default=argparse.SUPPRESS,
@@ -376,15 +502,18 @@ def main(argv: list[str] | None = None) -> int:
     unknown = sorted(set(data) - {f.name for f in dataclasses.fields(TrainConfig)})
     if unknown:
         raise UsageError(f"--config {config}: unknown key(s) {', '.join(unknown)}")
-    flags = ("algo", "layer", "timesteps", "num_envs", "seed")
-    overrides = {n: getattr(args, n) for n in flags if hasattr(args, n)}
+    overrides = {n: getattr(args, n) for n in _FLAGS if hasattr(args, n)}
     try:
         cfg = TrainConfig(**{**data, **overrides}).validated()
     except ConfigError as exc:  # argparse checked the flags and the defaults are valid: the file is at fault
         raise UsageError(f"--config {config}: {exc}" if config else str(exc)) from exc
+    residual_flags = [f"--{n.replace('_', '-')}" for n in ("residual_base", "residual_scale")
+                      if n in overrides]
+    if residual_flags and cfg.layer != "residual":
+        raise UsageError(f"{' and '.join(residual_flags)}: for --layer residual only, not {cfg.layer}")
     out = getattr(args, "out", None) or Path("runs") / f"{cfg.algo}_{cfg.layer}_s{cfg.seed}"
     try:
-        best = train(cfg, out, argv, progress=args.progress, overwrite=args.overwrite)
+        best = train(cfg, out, argv, progress=args.progress, overwrite=args.overwrite, log=print)
     except TrainingInterrupted as stop:
         print(f"formation-env train: interrupted after {stop.timesteps} of {cfg.timesteps} timesteps; final "
               f"model saved to {stop.final} (sidecar {stop.final.with_suffix('.json')})", file=sys.stderr)

@@ -10,13 +10,15 @@ Errors are reported here, once for every subcommand, as one line on stderr:
 * exit 1, a failure during the run (any other exception), with a hint to rerun with ``--debug``.
 * exit 130, interrupted (Ctrl-C).
 
-``--debug`` (before or after the command) prints the traceback as well.
+``--debug`` (before or after the command) prints the traceback as well; ``--version``
+prints ``formation-env VERSION``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import traceback
@@ -27,13 +29,14 @@ from typing import NoReturn
 from formation_env.errors import ConfigError, FormationEnvError
 
 __all__ = ["UsageError", "at_least", "check_output_dir", "check_output_file", "command_parser", "main",
-           "read_json_object"]
+           "positive_number", "read_json_object"]
 
 _COMMANDS = {
     "reproduce": ("baselines.reproduce", "the paper's three simulations: Table I and Fig. 3"),
     "train": ("agents.train", "train a learned compensation layer (SB3 PPO/SAC)"),
-    "evaluate": ("agents.benchmark:main_evaluate", "roll a saved policy or a baseline over scenarios"),
-    "benchmark": ("agents.benchmark", "learned vs adaptive compensation on held-out scenarios"),
+    "evaluate": ("agents.benchmark:main_evaluate", "roll a baseline or any SB3 policy zip over scenarios"),
+    "benchmark": ("agents.benchmark", "learned (shipped, yours) vs adaptive compensation, unseen scenarios"),
+    "warmup": ("agents.warmup", "compile and cache every kernel once (after install, before workers)"),
 }
 
 _HELP = """usage: formation-env [--debug] COMMAND [options]
@@ -43,6 +46,7 @@ commands:
 
 options:
   -h, --help   show this message; `formation-env COMMAND --help` for a command's options
+  --version    print the version and exit
   --debug      on an error, print the traceback too (also accepted after COMMAND)
 
 exit status: 0 success, 1 failure during the run, 2 usage error (nothing computed or
@@ -83,6 +87,17 @@ def at_least(low: int, below: int | None = None) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def positive_number(text: str) -> float:
+    """argparse ``type``: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
 
 
 def _dir_problem(path: Path) -> str | None:
@@ -161,6 +176,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         opt = argv.pop(0)
         if opt in ("-h", "--help"):
             print(_usage())
+            return 0
+        if opt == "--version":
+            from formation_env import __version__
+
+            print(f"formation-env {__version__}")
             return 0
         if opt != "--debug":
             print(f"formation-env: unknown option {opt!r} (see formation-env --help)", file=sys.stderr)

@@ -1,5 +1,5 @@
-"""Learned compensation: statistics on known inputs, training smoke run, shipped policies,
-evaluation determinism."""
+"""Learned compensation: statistics and paired differences on known inputs, training smoke
+run, shipped policies, evaluation determinism, the validation return against SB3's."""
 
 import json
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.benchmark import LEARNED, markdown, summarise
-from agents.evaluation import load_method, rollout
+from agents.evaluation import load_method, paired_differences, rollout
 from agents.stats import mean_ci95, t_critical_975, worst_fraction_mean
 
 
@@ -85,11 +85,46 @@ def test_shipped_policies_load_and_act(name):
     np.testing.assert_array_equal(a["IAE_P"], b["IAE_P"])
 
 
+def test_paired_differences_on_known_per_seed_values():
+    own = {"IAE_P": np.array([3.0, 5.0, 7.0]), "IAE_S": np.array([1.0, 1.0, 1.0])}
+    ref = {"IAE_P": np.array([1.0, 2.0, 3.0]), "IAE_S": np.array([1.0, 2.0, 3.0])}
+    d = paired_differences(own, ref)
+    # per seed IAE_P: 2, 3, 4 (sd 1); IAE_S: 0, -1, -2 (sd 1): t_{0.975, 2} sd / sqrt(3)
+    assert d["IAE_P"]["mean"] == pytest.approx(3.0) and d["IAE_S"]["mean"] == pytest.approx(-1.0)
+    assert d["IAE_P"]["ci95"] == pytest.approx(4.303 / np.sqrt(3)) == d["IAE_S"]["ci95"]
+    # the same shift on every seed: a zero-width interval, however spread the seeds are
+    same_shift = paired_differences({"IAE_P": ref["IAE_P"] + 0.5}, ref, ("IAE_P",))["IAE_P"]
+    assert same_shift["mean"] == pytest.approx(0.5) and same_shift["ci95"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_differences({"IAE_P": np.ones(2)}, {"IAE_P": np.ones(3)}, ("IAE_P",))
+
+
 def test_benchmark_paired_differences_against_adaptive():
     from agents.benchmark import run_benchmark
 
     rows, _ = run_benchmark({"none": "none", "adaptive": "adaptive"}, ("test_theta",), num_seeds=3)
     by = {r["method"]: r for r in rows}
     assert by["adaptive"]["vs_adaptive"]["IAE_P"] == {"mean": 0.0, "ci95": 0.0}
-    diff = by["none"]["vs_adaptive"]["IAE_P"]["mean"]
-    assert diff == pytest.approx(by["none"]["IAE_P"]["mean"] - by["adaptive"]["IAE_P"]["mean"])
+    own = rollout(load_method("none"), "test_theta", num_seeds=3)
+    ref = rollout(load_method("adaptive"), "test_theta", num_seeds=3)
+    for m in ("IAE_P", "IAE_S"):  # own minus reference, seed by seed
+        diff = own[m] - ref[m]
+        assert len(set(diff)) == 3
+        expected = mean_ci95(diff)
+        got = by["none"]["vs_adaptive"][m]
+        assert (got["mean"], got["ci95"]) == pytest.approx(expected)
+
+
+def test_rollout_return_is_sb3s_mean_slot_return():
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from agents.train import VALIDATION_SEED
+    from formation_env.sb3 import make_vec_env
+
+    method = load_method(str(LEARNED["learned_residual"]))
+    runs = rollout(method, "train", num_seeds=2, seed0=VALIDATION_SEED)
+    env = make_vec_env(2, scenario="train", eval_seed=VALIDATION_SEED, **method.env_kwargs)
+    returns, lengths = evaluate_policy(method.model, env, n_eval_episodes=6, deterministic=True,
+                                       return_episode_rewards=True)
+    assert np.mean(runs["return"]) == pytest.approx(np.mean(returns), rel=1e-5)
+    assert sorted(runs["length"].tolist() * 3) == sorted(lengths)

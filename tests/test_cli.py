@@ -1,6 +1,8 @@
 """The formation-env command: one-line errors with exit 2 before any computation or write,
-exit 1 for failures during a run, --debug tracebacks, atomic and strict outputs, fresh
-training directories, and Ctrl-C during training (exit 130 with a saved model)."""
+exit 1 for failures during a run, --debug tracebacks, --version, atomic and strict outputs,
+fresh training directories, validation at step 0 / periodically / on the final model, a
+sidecar beside every model (all of them evaluable), the progress bar ending at the budget,
+and Ctrl-C during training (exit 130 with a saved model)."""
 
 from __future__ import annotations
 
@@ -97,6 +99,15 @@ TRAIN_ARGUMENT_ERRORS = {
     "timesteps_negative": (["--timesteps", "-5"], "argument --timesteps: must be >= 1, got -5"),
     "unknown_algo": (["--algo", "dqn"], "invalid choice: 'dqn'"),
     "unknown_option": (["--bogus"], "unrecognized arguments: --bogus"),
+    "eval_every_0": (["--eval-every", "0"], "argument --eval-every: must be >= 1, got 0"),
+    "eval_every_not_int": (["--eval-every", "1e5"], "argument --eval-every: must be an integer, got '1e5'"),
+    "unknown_scenario": (["--scenario", "nope"], "argument --scenario: invalid choice: 'nope'"),
+    "unknown_residual_base": (["--residual-base", "magic"], "argument --residual-base: invalid choice"),
+    "residual_base_not_residual": (["--layer", "compensation", "--residual-base", "fixed"],
+                                   "--residual-base: for --layer residual only, not compensation"),
+    "residual_scale_0": (["--residual-scale", "0", "0.5"], "--residual-scale: must be a finite number > 0"),
+    "residual_scale_nan": (["--residual-scale", "nan", "0.5"], "must be a finite number > 0, got nan"),
+    "residual_scale_one_value": (["--residual-scale", "0.2"], "argument --residual-scale: expected 2"),
 }
 
 
@@ -183,6 +194,14 @@ EVALUATE_ERRORS = {
                           ["--json f.txt/r.json", "f.txt is not a directory"]),
     "json_is_a_directory": (["adaptive", "--json", "d"], ["--json d", "d is a directory"]),
     "out_is_a_file": (["adaptive", "--out", "f.txt"], ["--out f.txt", "is not a directory"]),
+    "unknown_algo": (["adaptive", "--algo", "dqn"], ["argument --algo: invalid choice: 'dqn'"]),
+    "unknown_layer": (["adaptive", "--layer", "magic"], ["argument --layer: invalid choice: 'magic'"]),
+    "unknown_residual_base": (["adaptive", "--residual-base", "x"], ["argument --residual-base: invalid"]),
+    "residual_scale_negative": (["adaptive", "--residual-scale", "-1", "1"],
+                                ["argument --residual-scale: must be a finite number > 0, got -1"]),
+    "policy_flags_on_a_baseline": (["adaptive", "--layer", "residual", "--algo", "ppo"],
+                                   ["--algo, --layer: for a policy zip; adaptive is a baseline"]),
+    "plot_is_a_switch": (["adaptive", "--plot", "yes"], ["unrecognized arguments: yes"]),
 }
 
 
@@ -201,7 +220,11 @@ def _sidecar(**config) -> str:
 
 
 POLICY_ERRORS = {
-    "corrupt_zip": (b"not a zip", None, "cannot load policy p.zip as ppo: ValueError"),
+    "corrupt_zip": (b"not a zip", None, "cannot load policy p.zip as ppo: not a Stable-Baselines3 model zip"),
+    "sidecar_format_newer": (SHIPPED.read_bytes(), json.dumps({"format": 99, "config": {}}),
+                             "sidecar p.json: format 99 is newer than this formation-env reads (up to 2)"),
+    "sidecar_format_not_int": (SHIPPED.read_bytes(), json.dumps({"format": "2", "config": {}}),
+                               "sidecar p.json: \"format\" must be an integer >= 1, got '2'"),
     "truncated_zip": (SHIPPED.read_bytes()[:20000], None, "cannot load policy p.zip"),
     "no_sidecar": (SHIPPED.read_bytes(), "", "p.zip has no sidecar p.json"),
     "sidecar_invalid_json": (SHIPPED.read_bytes(), '{"config": ', "sidecar p.json: invalid JSON"),
@@ -239,11 +262,59 @@ def test_benchmark_checks_every_policy_and_output_before_the_first_rollout(cli, 
     assert sorted(snapshot(tmp_path)) == ["bad.json", "bad.zip", "f.txt"]
 
 
+BENCHMARK_ERRORS = {
+    "policy_without_name": (["--policy", "p.zip"], "--policy 'p.zip': give NAME=PATH, e.g. mine=model.zip"),
+    "policy_without_path": (["--policy", "mine="], "--policy 'mine=': give NAME=PATH"),
+    "policy_empty_name": (["--policy", "=p.zip"], "--policy '=p.zip': NAME must be letters, digits"),
+    "policy_name_with_a_pipe": (["--policy", "a|b=p.zip"], "NAME must be letters, digits"),
+    "policy_name_a_baseline": (["--policy", "adaptive=p.zip"], "adaptive is a built-in method"),
+    "policy_name_a_shipped_one": (["--policy", "learned_residual=p.zip", "--no-shipped"],
+                                  "learned_residual is a built-in method"),
+    "policy_name_twice": (["--policy", "m=p.zip", "--policy", "m=p.zip"], "--policy m given twice"),
+    "policy_missing_file": (["--policy", "m=nope.zip"], "--policy 'm=nope.zip': no such file nope.zip"),
+    "policy_a_baseline_as_path": (["--policy", "m=adaptive"], "no such file adaptive"),
+    "flags_without_policy": (["--layer", "residual"], "--layer: describe --policy zips, and no --policy"),
+    "scenario_outside_the_suite": (["--scenario", "train"], "argument --scenario: invalid choice: 'train'"),
+    "unknown_algo": (["--policy", "m=p.zip", "--algo", "dqn"], "argument --algo: invalid choice: 'dqn'"),
+    "json_onto_a_sidecar": (["--policy", "m=p.zip", "--json", "p.json"], "--json p.json: that is p.zip or"),
+    "flags_contradict_a_sidecar": (["--policy", "m=p.zip", "--layer", "compensation"],
+                                   "--layer compensation contradicts sidecar p.json"),
+    "seeds_0": (["--seeds", "0"], "argument --seeds: must be >= 1, got 0"),
+}
+
+
+@pytest.mark.parametrize("argv, message", BENCHMARK_ERRORS.values(), ids=BENCHMARK_ERRORS)
+def test_benchmark_refuses_bad_policies_and_flags_before_the_first_rollout(cli, tmp_path, nothing_runs, argv,
+                                                                          message):
+    (tmp_path / "p.zip").write_bytes(SHIPPED.read_bytes())
+    (tmp_path / "p.json").write_text(_sidecar())
+    before = snapshot(tmp_path)
+    assert_one_line_error(cli("benchmark", *argv), "benchmark", message)
+    assert snapshot(tmp_path) == before
+
+
 def test_reproduce_checks_its_outputs_before_simulating(cli, tmp_path, nothing_runs):
     (tmp_path / "f.txt").write_text("x")
     assert_one_line_error(cli("reproduce", "--out", "f.txt"), "reproduce", "--out f.txt", "not a directory")
     assert_one_line_error(cli("reproduce", "--json", "f.txt/t.json"), "reproduce", "--json f.txt/t.json")
     assert snapshot(tmp_path) == {"f.txt": b"x"}
+
+
+def test_version_prints_the_package_version(cli):
+    import formation_env
+
+    result = cli("--version")
+    assert (result.code, result.out, result.err) == (0, f"formation-env {formation_env.__version__}\n", "")
+    assert "--version" in cli("--help").out
+
+
+def test_warmup_compiles_everything_and_says_where_the_cache_is(cli):
+    from formation_env import _jit
+
+    result = cli("warmup")
+    assert result.code == 0 and result.err == ""
+    assert result.out.startswith("kernels ready in ") and str(_jit.cache_dir()) in result.out
+    assert_one_line_error(cli("warmup", "--fast"), "warmup", "unrecognized arguments: --fast")
 
 
 def test_unknown_or_missing_command_is_a_one_line_usage_error(cli):
@@ -375,7 +446,7 @@ def test_train_refuses_a_used_directory_and_overwrite_empties_it(cli, tmp_path, 
     run = tmp_path / "run"
     for name in ("best_model", "final_model"):
         meta = strict_load(run / f"{name}.json")
-        assert meta["interrupted"] is False and meta["timesteps_done"] >= 3072
+        assert meta["interrupted"] is False and meta["timesteps_done"] == 3072
         assert isinstance(meta["best_mean_reward"], float)
         assert meta["best_model_source"].startswith("evaluation at ")
     assert (run / "checkpoints" / "ppo_residual_3072_steps.zip").exists() and no_temp_files(run)
@@ -388,23 +459,113 @@ def test_train_refuses_a_used_directory_and_overwrite_empties_it(cli, tmp_path, 
                  "--overwrite")
     assert result.code == 0, result.err
     assert not (run / "stale.txt").exists()
-    assert [p.name for p in (run / "checkpoints").iterdir()] == ["ppo_residual_1536_steps.zip"]
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
+        "ppo_residual_1536_steps.json", "ppo_residual_1536_steps.zip"]
     assert [p.name for p in (run / "tb").iterdir()] == ["ppo_residual_1"]  # one run's logs
     assert strict_load(run / "best_model.json")["timesteps_done"] == 1536
     load_method(str(run / "final_model.zip"))
 
 
-def test_train_without_evaluation_says_the_best_model_is_the_final_one(cli, tmp_path, tiny_config):
+def _validation_of(path: Path) -> dict:
+    """IAE_P and IAE_S of the model at ``path`` on train's validation episodes (1 formation)."""
+    from agents.evaluation import load_method, rollout
+    from agents.train import VALIDATION_SEED
+
+    runs = rollout(load_method(str(path)), "train", num_seeds=1, seed0=VALIDATION_SEED)
+    return {m: float(runs[m][0]) for m in ("IAE_P", "IAE_S")}
+
+
+def test_every_model_of_a_run_has_a_sidecar_and_can_be_evaluated(cli, tmp_path, tiny_config, monkeypatch):
+    from stable_baselines3.common.callbacks import ProgressBarCallback
+
+    bar: dict = {}
+    close = ProgressBarCallback._on_training_end
+
+    def record_bar(self):
+        bar.update(n=self.pbar.n, total=self.pbar.total)
+        close(self)
+
+    monkeypatch.setattr(ProgressBarCallback, "_on_training_end", record_bar)
+    result = cli("train", "--config", tiny_config(checkpoints=2), "--timesteps", "3000", "--num-envs", "2",
+                 "--eval-every", "1536", "--out", "run", "--progress")
+    assert result.code == 0, result.err
+    # 3000 is not a whole number of PPO rounds (256 steps x 6 slots): SB3 would run to 3072 and
+    # its bar, counting to 3000, would end past 100 %; the budget is rounded up instead
+    assert "timesteps 3000 rounded up to 3072" in result.out
+    assert bar == {"n": 3072, "total": 3072}
+    lines = [line for line in result.out.splitlines() if line.startswith("eval @ ")]
+    assert [line.split(":")[0] for line in lines] == ["eval @ 0", "eval @ 1536", "eval @ 3072"]
+    assert all("mean return -" in line and "; IAE_P+IAE_S " in line for line in lines)
+    run = tmp_path / "run"
+    models = {"best": run / "best_model.zip", "final": run / "final_model.zip",
+              "checkpoint_1536": run / "checkpoints" / "ppo_residual_1536_steps.zip",
+              "checkpoint_3072": run / "checkpoints" / "ppo_residual_3072_steps.zip"}
+    metas = {name: strict_load(path.with_suffix(".json")) for name, path in models.items()}
+    evaluations = metas["final"]["evaluations"]
+    assert [e["timesteps"] for e in evaluations] == [0, 1536, 3072]
+    assert all(set(e) == {"timesteps", "mean_reward", "IAE_P", "IAE_S", "failure_rate"} for e in evaluations)
+    for name, meta in metas.items():
+        kind, _, steps = name.partition("_")
+        assert meta["format"] == 2 and meta["model"]["kind"] == kind
+        assert meta["config"]["eval_every"] == 1536 and meta["command"].endswith("--progress")
+        if steps:  # a checkpoint: its own timesteps, the validations up to it
+            assert meta["model"]["timesteps"] == int(steps)
+            assert meta["evaluations"] == [e for e in evaluations if e["timesteps"] <= int(steps)]
+    assert metas["final"]["model"]["timesteps"] == 3072 and metas["best"]["evaluations"] == evaluations
+    best = max(evaluations, key=lambda e: e["mean_reward"])
+    assert metas["best"]["model"]["timesteps"] == best["timesteps"]
+    assert metas["final"]["best_model_source"] == f"evaluation at {best['timesteps']} timesteps"
+    # the last validation is the final model's (after SB3's last update), the first the untrained one's
+    final = _validation_of(models["final"])
+    assert final == {m: evaluations[-1][m] for m in ("IAE_P", "IAE_S")}
+    assert _validation_of(models["checkpoint_3072"]) == final
+    for name, path in models.items():
+        result = cli("evaluate", str(path), "--scenario", "paper", "--seeds", "1", "--out", f"ev_{name}",
+                     "--json", f"ev_{name}/r.json")
+        assert result.code == 0, (name, result.err)
+        data = strict_load(tmp_path / f"ev_{name}" / "r.json")
+        assert [r["method"] for r in data["results"]] == [path.stem]
+        assert data["methods"][path.stem]["settings_from"] == f"sidecar {path.with_suffix('.json')}"
+
+
+def test_a_run_shorter_than_eval_every_is_validated_at_step_0_and_on_the_final_model(cli, tmp_path,
+                                                                                     tiny_config):
+    config = tiny_config(eval_every=10**9, checkpoints=0)
+    result = cli("train", "--config", config, *TINY_ARGS, "--out", "run")
+    assert result.code == 0, result.err
+    assert [line.split(":")[0] for line in result.out.splitlines() if line.startswith("eval @")] == [
+        "eval @ 0", "eval @ 3072"]
+    meta = strict_load(tmp_path / "run" / "final_model.json")
+    assert [e["timesteps"] for e in meta["evaluations"]] == [0, 3072]
+    assert _validation_of(tmp_path / "run" / "final_model.zip") == {
+        m: meta["evaluations"][-1][m] for m in ("IAE_P", "IAE_S")}
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
+        "best_model.json", "best_model.zip", "evaluations.npz", "final_model.json", "final_model.zip", "tb"]
+    npz = np.load(tmp_path / "run" / "evaluations.npz")
+    assert npz["timesteps"].tolist() == [0, 3072] and npz["results"].shape == npz["IAE_P"].shape == (2, 1)
+
+
+def test_without_a_finite_validation_return_the_best_model_is_the_final_one(cli, tmp_path, tiny_config,
+                                                                            monkeypatch):
+    import agents.evaluation
+
+    rollout = agents.evaluation.rollout
+
+    def nan_returns(*args, **kwargs):
+        runs = rollout(*args, **kwargs)
+        return {**runs, "return": np.full_like(runs["return"], np.nan)}
+
+    monkeypatch.setattr(agents.evaluation, "rollout", nan_returns)
     config = tiny_config(eval_every=10**9, checkpoints=0)
     result = cli("train", "--config", config, *TINY_ARGS, "--out", "run")
     assert result.code == 0, result.err
     text = (tmp_path / "run" / "best_model.json").read_text()
     assert "Infinity" not in text and "NaN" not in text
     meta = strict_load(tmp_path / "run" / "best_model.json")
-    assert meta["best_mean_reward"] is None and meta["evaluations"] == 0
-    assert meta["best_model_source"] == "final (no evaluation ran)"
-    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
-        "best_model.json", "best_model.zip", "final_model.json", "final_model.zip", "tb"]
+    assert meta["best_mean_reward"] is None
+    assert [e["mean_reward"] for e in meta["evaluations"]] == [None, None]
+    assert meta["best_model_source"] == "final (no finite evaluation return)"
+    assert meta["model"] == {"kind": "best", "timesteps": 3072}
 
 
 def test_ctrl_c_during_training_saves_the_final_model_and_exits_130(cli, tmp_path, tiny_config, monkeypatch):
@@ -414,7 +575,7 @@ def test_ctrl_c_during_training_saves_the_final_model_and_exits_130(cli, tmp_pat
     step_wait, calls = FormationVecEnv.step_wait, [0]
 
     def interrupted_step_wait(self):
-        calls[0] += 1  # 256 training steps, a 600-step evaluation, then Ctrl-C in training
+        calls[0] += 1  # the 600-step validation at 0, 256 training steps, Ctrl-C in the one at 1536
         if calls[0] > 1000:
             raise KeyboardInterrupt
         return step_wait(self)
@@ -427,7 +588,8 @@ def test_ctrl_c_during_training_saves_the_final_model_and_exits_130(cli, tmp_pat
     run = tmp_path / "run"
     meta = strict_load(run / "final_model.json")
     assert meta["interrupted"] is True and 0 < meta["timesteps_done"] < 1_000_000
-    assert meta["best_model_source"].startswith("evaluation at ")
+    assert meta["best_model_source"] == "evaluation at 0 timesteps"
+    assert [e["timesteps"] for e in meta["evaluations"]] == [0]
     assert no_temp_files(run)
     monkeypatch.undo()
     load_method(str(run / "final_model.zip"))
