@@ -155,7 +155,7 @@ def _resolve(path: Path, given: PolicySpec) -> tuple[PolicySpec, str]:
             raise UsageError(f"{flag(key)} {shown} contradicts sidecar {sidecar} ({key} "
                              f"{json.dumps(theirs)}); drop the flag (the sidecar says how it was trained)")
     filled = {k: v for k, v in given.given().items() if getattr(own, k) is None}
-    return dataclasses.replace(own, **filled), f"sidecar {sidecar}"
+    return dataclasses.replace(own, **filled), f"sidecar {display_path(sidecar)}"
 
 
 def _check_spaces(model: Any, env: Any, path: Path, layer: str, origin: str) -> None:
@@ -231,9 +231,21 @@ def load_method(spec: str, name: str | None = None, given: PolicySpec | None = N
     _check_spaces(model, env, path, resolved.layer, origin)
     if resolved.layer == "residual":  # the values in force, defaults included, for the record
         kwargs.update(residual_base=env.core.residual_base, residual_scale=env.core.residual_scale.tolist())
-    source = {"path": str(path), "algo": resolved.algo, "env": kwargs, "settings_from": origin,
+    source = {"path": display_path(path), "algo": resolved.algo, "env": kwargs, "settings_from": origin,
               "algo_from": algo_from}
     return Method(name or path.stem, kwargs, model, source)
+
+
+_PROJECT = Path(__file__).resolve().parents[1]
+
+
+def display_path(path: Path) -> str:
+    """``path`` as recorded in results: relative to the project for the shipped policies (so
+    a benchmark's JSON does not depend on where the repository was cloned), else as given."""
+    try:
+        return str(Path(path).resolve().relative_to(_PROJECT))
+    except ValueError:
+        return str(path)
 
 
 def paired_differences(own: Mapping[str, np.ndarray], reference: Mapping[str, np.ndarray],
