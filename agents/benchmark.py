@@ -49,6 +49,7 @@ from agents.plots import benchmark_figures, episode_figures
 from agents.stats import mean_ci95, worst_fraction_mean
 from agents.train import SB3_ALGOS
 from formation_env.cli import (
+    MAX_COUNT,
     UsageError,
     at_least,
     check_output_dir,
@@ -235,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-shipped", action="store_true", help="leave out the shipped learned policies")
     p.add_argument("--scenario", action="append", choices=SCENARIOS, default=argparse.SUPPRESS,
                    help="repeatable: run only these (default: all; the first 2 with --quick)")
-    p.add_argument("--seeds", type=at_least(1), default=argparse.SUPPRESS,
+    p.add_argument("--seeds", type=at_least(1, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
                    help="test seeds per scenario (default: 20; 3 with --quick)")
     _add_outputs(p, "out/benchmark")
     p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
@@ -267,7 +268,8 @@ def main_evaluate(argv: list[str] | None = None) -> int:
                    "or --layer and maybe --algo)")
     p.add_argument("--scenario", action="append", choices=list(ALL_SCENARIOS), default=argparse.SUPPRESS,
                    help=f"repeatable (default: {', '.join(SCENARIOS)})")
-    p.add_argument("--seeds", type=at_least(1), default=20, help="formations (seeds) per scenario")
+    p.add_argument("--seeds", type=at_least(1, below=MAX_COUNT + 1), default=20,
+                   help="formations (seeds) per scenario")
     p.add_argument("--seed0", type=at_least(0), default=TEST_SEED0, help="seed of formation 0")
     p.add_argument("--plot", action="store_true",
                    help="also write Fig. 3 style figures (trajectory, errors) of formation 0's episode on "

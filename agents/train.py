@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from formation_env.cli import (
+    MAX_COUNT,
     UsageError,
     at_least,
     check_output_dir,
@@ -474,7 +475,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timesteps", type=at_least(1), default=argparse.SUPPRESS,
                    help="robot-slot steps, rounded up to whole SB3 collection rounds "
                    + from_config.format(d.timesteps))
-    p.add_argument("--num-envs", type=at_least(1), default=argparse.SUPPRESS,
+    p.add_argument("--num-envs", type=at_least(1, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
                    help="formations per VecEnv " + from_config.format(d.num_envs))
     p.add_argument("--seed", type=at_least(0, below=2**32), default=argparse.SUPPRESS,
                    help=from_config.format(d.seed))

@@ -72,6 +72,11 @@ def command_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
+#: Upper bound of counts given on the command line (seeds, formations): beyond it the arrays
+#: alone outgrow this 24 GiB machine; a usage error, not a MemoryError mid-run.
+MAX_COUNT = 1_000_000
+
+
 def at_least(low: int, below: int | None = None) -> Callable[[str], int]:
     """argparse ``type``: an int >= ``low`` (and < ``below``)."""
 
@@ -123,7 +128,13 @@ def check_output_dir(path: Path, flag: str) -> None:
 
 def check_output_file(path: Path, flag: str) -> None:
     """Raise UsageError unless a file can be written at ``path`` (its directory created)."""
-    problem = f"{path} is a directory" if path.is_dir() else _dir_problem(path.absolute().parent)
+    real = Path(os.path.realpath(path))  # a symlink's target is what gets written
+    if real.is_dir():
+        problem = f"{path} is a directory"
+    elif real.exists() and not real.is_file():
+        problem = f"{path} is not a regular file (a device or pipe)"
+    else:
+        problem = _dir_problem(real.parent)
     if problem:
         raise UsageError(f"{flag} {path}: cannot write there, {problem}")
 

@@ -39,8 +39,15 @@ def _create_temp(path: Path) -> Path:
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path to write ``path``'s new content to; on a clean exit it
     replaces ``path`` (flushed to disk first), on any exception (KeyboardInterrupt too) it
-    is deleted and ``path`` keeps its old content."""
-    path = Path(path)
+    is deleted and ``path`` keeps its old content.
+
+    A symlink is followed (its target gets the new content, the link stays); an existing
+    non-regular file (a device, a FIFO: ``/dev/full``, ``/dev/stdout``) is refused with an
+    OSError rather than replaced by a regular file."""
+    path = Path(os.path.realpath(path))
+    if path.exists() and not path.is_file():
+        raise IsADirectoryError(f"{path} is a directory") if path.is_dir() else \
+            OSError(f"{path} is not a regular file; refusing to replace it")
     tmp = _create_temp(path)
     try:
         yield tmp

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -382,6 +383,25 @@ def test_atomic_path_keeps_the_old_file_when_the_writer_fails(tmp_path, stop):
         raise stop
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png"]
+
+
+def test_atomic_writes_follow_symlinks_and_never_replace_devices_or_pipes(cli, tmp_path):
+    target = tmp_path / "real.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    with pytest.raises(OSError, match="not a regular file"):
+        atomic_write_text(fifo, "x")
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert_one_line_error(cli("reproduce", "--no-figures", "--json", str(fifo)), "reproduce",
+                          "not a regular file")
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert_one_line_error(cli("evaluate", "adaptive", "--seeds", str(10**9)), "evaluate", "--seeds",
+                          "< 1000001")
 
 
 def test_atomic_writes_replace_whole_files_with_ordinary_permissions(tmp_path):
