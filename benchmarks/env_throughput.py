@@ -1,6 +1,8 @@
-"""Environment throughput, side by side with the peers in one run.
+"""Environment throughput per scenario, side by side with the peers in one run.
 
     python benchmarks/env_throughput.py [--seconds 2] [--num-envs 4096] [--no-peers]
+        [--scenario NAME ...] [--all-scenarios] [--layers velocity ...] [--noise-method M]
+        [--json PATH]
 
 * single env: ``formation_env.parallel_env`` steps/s (one step = all 3 agents act once,
   dict API included, auto-reset on episode end) against mpe2 ``simple_spread_v3``
@@ -8,14 +10,19 @@
 * batched: ``formation_env.sb3.make_vec_env(N)`` env-steps/s (one env-step = one formation
   of 3 robots advances Ts; the VecEnv does 3 N robot slots) against VMAS ``navigation``
   (3 agents, CPU, 1 torch thread, same N; ours is single-threaded too), random actions
-  drawn up front for both. Peers: ``pip install mpe2 vmas`` (bench extras).
+  drawn up front for both. Peers: ``pip install -e ".[bench]"`` (mpe2, vmas).
 
-Figures are medians over several windows; quote the ratios, measured back to back.
+``--scenario`` (repeatable) picks the scenarios (default: ``paper``); ``--all-scenarios``
+runs paper, train and every test_* scenario of :data:`formation_env.scenarios.SCENARIOS`.
+The peers are measured once per run (their task does not change with our scenario) and
+every ratio is to that same-run figure. Figures are medians over several windows; the
+machine is shared, so quote ratios (and medians over runs), not absolute rates.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -27,12 +34,15 @@ from sim_throughput import _median_rate  # noqa: E402
 
 import formation_env  # noqa: E402
 from formation_env.sb3 import make_vec_env  # noqa: E402
+from formation_env.scenarios import SCENARIOS  # noqa: E402
 
 _POOL = 64  # random action sets sampled up front and cycled through, as for the peers
+LAYERS = ("velocity", "compensation", "residual")
 
 
-def parallel_rate(seconds: float, layer: str) -> float:
-    env = formation_env.parallel_env(action_layer=layer)
+def parallel_rate(seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller") -> float:
+    """Median steps/s of one ``parallel_env`` (auto-reset when the episode ends)."""
+    env = formation_env.parallel_env(action_layer=layer, scenario=scenario, noise_method=noise)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents}
@@ -50,8 +60,9 @@ def parallel_rate(seconds: float, layer: str) -> float:
     return _median_rate(step, seconds, 5)
 
 
-def vec_rate(n: int, seconds: float, layer: str) -> float:
-    venv = make_vec_env(n, action_layer=layer)
+def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller") -> float:
+    """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included)."""
+    venv = make_vec_env(n, action_layer=layer, scenario=scenario, noise_method=noise)
     venv.seed(0)
     venv.reset()
     rng = np.random.default_rng(0)
@@ -67,26 +78,57 @@ def vec_rate(n: int, seconds: float, layer: str) -> float:
     return _median_rate(step, seconds, 5)
 
 
-def main() -> None:
+def scenario_names(args: argparse.Namespace) -> list[str]:
+    """The scenarios asked for, in order, each once (default: paper)."""
+    if args.all_scenarios:
+        names = ["paper", "train", *(s for s in SCENARIOS if s.startswith("test_"))]
+    else:
+        names = args.scenario or ["paper"]
+    unknown = [s for s in names if s not in SCENARIOS]
+    if unknown:
+        raise SystemExit(f"unknown scenario(s) {unknown}; known: {', '.join(SCENARIOS)}")
+    return list(dict.fromkeys(names))
+
+
+def _ratio(ours: float, peer: float | None) -> str:
+    return f"{ours / peer:.2f}x" if peer else "-"
+
+
+def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seconds", type=float, default=2.0)
+    p.add_argument("--seconds", type=float, default=2.0, help="timing per figure [s]")
     p.add_argument("--num-envs", type=int, default=4096)
     p.add_argument("--no-peers", action="store_true")
-    args = p.parse_args()
+    p.add_argument("--scenario", action="append", help="scenario to time (repeatable; default paper)")
+    p.add_argument("--all-scenarios", action="store_true", help="paper, train and every test_* scenario")
+    p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
+    p.add_argument("--noise-method", choices=("box-muller", "ziggurat"), default="box-muller",
+                   help="the envs' noise_method")
+    p.add_argument("--json", type=Path, help="also write the figures here")
+    args = p.parse_args(argv)
+    names = scenario_names(args)
     mpe = vmas = None
     if not args.no_peers:
         import peers
 
         mpe = peers.mpe2_simple_spread_steps_per_sec(args.seconds)
         vmas = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1)
-    print("median steps/s (ratio to the peer measured in the same run)")
-    for layer in ("velocity", "compensation", "residual"):
-        r1 = parallel_rate(args.seconds, layer)
-        rn = vec_rate(args.num_envs, args.seconds, layer)
-        s1 = f" ({r1 / mpe:.2f}x mpe2 {mpe:,.0f})" if mpe else ""
-        sn = f" ({rn / vmas:.2f}x VMAS {vmas:,.0f})" if vmas else ""
-        print(f"  {layer:<13} parallel_env N=1: {r1:>9,.0f}{s1}   make_vec_env N={args.num_envs}: "
-              f"{rn:>11,.0f} env-steps/s{sn}")
+        print(f"peers (this run): mpe2 simple_spread_v3 N=1 {mpe:,.0f} steps/s, VMAS navigation "
+              f"N={args.num_envs} 1 thread {vmas:,.0f} env-steps/s")
+    result: dict = {"mpe2": mpe, "vmas": vmas, "num_envs": args.num_envs, "scenarios": {}}
+    for name in names:
+        rows = result["scenarios"][name] = {}
+        print(f"\nscenario {name}: median steps/s (ratio to the peer of this run)")
+        print(f"  {'layer':<13} {'N=1':>9} {'vs mpe2':>8}  {f'N={args.num_envs}':>11} {'vs VMAS':>8}")
+        for layer in args.layers:
+            r1 = parallel_rate(args.seconds, layer, name, args.noise_method)
+            rn = vec_rate(args.num_envs, args.seconds, layer, name, args.noise_method)
+            rows[layer] = {"n1": r1, "nN": rn}
+            print(f"  {layer:<13} {r1:>9,.0f} {_ratio(r1, mpe):>8}  {rn:>11,.0f} {_ratio(rn, vmas):>8}",
+                  flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1))
+    return result
 
 
 if __name__ == "__main__":

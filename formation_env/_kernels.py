@@ -15,6 +15,9 @@ from formation_env._jit import inline, jit
 from formation_env._rng_kernel import box_muller_row, uniform_row
 from formation_env.rng import STREAM_OFFSET, STREAM_RESET
 
+#: theta entries a payload event scales (simulator.PAYLOAD_THETA_INDICES, which the tests
+#: hold equal; here because the simulator imports the kernels lazily and not vice versa)
+PAYLOAD_THETA = (0, 1, 2, 4)
 # lanes of the reset draw (BatchSimulator.reset)
 _LANES_UNIFORM = 21  # 18 theta factors, payload happens, time, factor
 _LANES_OFFSET = 9  # x, y, psi offsets of the three robots

@@ -17,6 +17,37 @@ _K_EP = np.uint64(0xD6E8FEB86659FD93)
 _K_STEP = np.uint64(0xA0761D6478BD642F)
 _K_STREAM = np.uint64(0xE7037ED1A0B428DB)
 _S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(31)
+_K_WORD = np.uint64(0x8CB92BA72F3D8DD7)  # the c-th 64-bit word of a lane (ziggurat retries)
+_S8, _S9 = np.uint64(8), np.uint64(9)
+_LOW8, _LOW52 = np.uint64(0xFF), np.uint64((1 << 52) - 1)
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Marsaglia & Tsang's ziggurat for the standard normal, 256 layers of equal area
+    v = 4.92867323399e-3, base-strip edge r = 3.6541528853610088 (the constants numpy's
+    own Generator.normal uses): k (acceptance bounds on a 52-bit magnitude), w (its
+    scale), f = exp(-x_i^2 / 2) at the layer edges, and r."""
+    import math
+
+    r, v, m = 3.6541528853610088, 4.92867323399e-3, 2.0**52
+    k, w, f = np.zeros(256, np.uint64), np.zeros(256), np.zeros(256)
+    d = t = r
+    q = v / math.exp(-0.5 * d * d)
+    k[0], k[1] = np.uint64((d / q) * m), 0
+    w[0], w[255] = q / m, d / m
+    f[0], f[255] = 1.0, math.exp(-0.5 * d * d)
+    for i in range(254, 0, -1):
+        d = math.sqrt(-2.0 * math.log(v / d + math.exp(-0.5 * d * d)))
+        k[i + 1] = np.uint64((d / t) * m)
+        t = d
+        f[i] = math.exp(-0.5 * d * d)
+        w[i] = d / m
+    return k, w, f, r
+
+
+# frozen into the compiled code as constants (numba reads global arrays at compile time)
+_ZIG_K, _ZIG_W, _ZIG_F, _ZIG_R = _ziggurat_tables()
+_ZIG_INV_R = 1.0 / _ZIG_R
 
 
 @inline
@@ -31,9 +62,7 @@ def _mix(z):  # pragma: no cover - compiled
 def uniform_row(seed, episode, step, stream, out):  # pragma: no cover - compiled
     """out (lanes,) uniforms in [0, 1) of (seed, episode, step, stream, lane), from the top
     53 bits of the hash; all counters uint64."""
-    base = _mix(seed * _GOLDEN + _GOLDEN)
-    base = _mix(base ^ (episode * _K_EP))
-    base = _mix(base ^ (step * _K_STEP) ^ (stream * _K_STREAM))
+    base = _lane_base(seed, episode, step, stream)
     for j in range(out.shape[0]):
         bits = _mix(base ^ (np.uint64(j + 1) * _GOLDEN))
         out[j] = (bits >> _S11) * (1.0 / 2.0**53)
@@ -46,6 +75,64 @@ def box_muller_row(u, out):  # pragma: no cover - compiled
     lanes = out.shape[0]
     for j in range(lanes):
         out[j] = math.sqrt(-2.0 * math.log1p(-u[j])) * math.cos(2.0 * math.pi * u[lanes + j])
+
+
+@inline
+def _lane_base(seed, episode, step, stream):  # pragma: no cover - compiled
+    """The hash of (seed, episode, step, stream) that every lane of a draw starts from."""
+    base = _mix(seed * _GOLDEN + _GOLDEN)
+    base = _mix(base ^ (episode * _K_EP))
+    return _mix(base ^ (step * _K_STEP) ^ (stream * _K_STREAM))
+
+
+@inline
+def _word(base, j, c):  # pragma: no cover - compiled
+    """Word c (0, 1, ...) of lane j; word 0 is the bits of uniform_row's lane j."""
+    return _mix(base ^ (np.uint64(j + 1) * _GOLDEN) ^ (np.uint64(c) * _K_WORD))
+
+
+@inline
+def ziggurat_row(seed, episode, step, stream, out):  # pragma: no cover - compiled
+    """out (lanes,) standard normals of (seed, episode, step, stream, lane) by the ziggurat
+    (numpy's Generator.normal algorithm: a layer from 8 bits, the sign from 1, a 52-bit
+    magnitude; 99.3 % of draws take one word and no transcendental call). A rejected
+    draw retries with the lane's next word, so each lane depends only on its own
+    counters, as with :func:`uniform_row`. ~6x cheaper than Box-Muller's log1p and cos."""
+    base = _lane_base(seed, episode, step, stream)
+    for j in range(out.shape[0]):
+        c = 0
+        while True:
+            r = _word(base, j, c)
+            c += 1
+            idx = int(r & _LOW8)
+            negative = ((r >> _S8) & np.uint64(1)) != 0
+            rabs = (r >> _S9) & _LOW52
+            x = rabs * _ZIG_W[idx]
+            if rabs < _ZIG_K[idx]:
+                break
+            if idx == 0:  # the tail beyond r: Marsaglia's exponential method
+                while True:
+                    u1 = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
+                    u2 = (_word(base, j, c + 1) >> _S11) * (1.0 / 2.0**53)
+                    c += 2
+                    xx = -_ZIG_INV_R * math.log1p(-u1)
+                    yy = -math.log1p(-u2)
+                    if yy + yy > xx * xx:
+                        break
+                x = _ZIG_R + xx
+                break
+            u = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
+            c += 1
+            if (_ZIG_F[idx - 1] - _ZIG_F[idx]) * u + _ZIG_F[idx] < math.exp(-0.5 * x * x):
+                break
+        out[j] = -x if negative else x
+
+
+@jit
+def ziggurat_batch(seeds, episode, step, stream, out):  # pragma: no cover - compiled
+    """out (N, lanes) standard normals; seeds, episode, step: (N,) uint64; stream: uint64."""
+    for n in range(out.shape[0]):
+        ziggurat_row(seeds[n], episode[n], step[n], stream, out[n])
 
 
 @jit

@@ -30,8 +30,10 @@ from baselines._kernels import (
 )
 from formation_env._geometry_kernel import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
-from formation_env._kernels import rk4_inplace
+from formation_env._kernels import PAYLOAD_THETA, coefficients_row, rk4_inplace
 from formation_env._planning_kernel import path_pose, shape_point, table_point
+from formation_env._rng_kernel import box_muller_row, uniform_row, ziggurat_row
+from formation_env.rng import STREAM_NOISE
 
 # action layers (formation_env.core.ACTION_LAYERS, in that order)
 VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
@@ -42,7 +44,13 @@ COLLISION, DIVERGENCE, MAX_CYCLES, LAYER, SUBSTEPS, OBS_CLIP = 6, 7, 8, 9, 10, 1
 # observation scales are stored as their reciprocals (a multiply, not a divide, per entry)
 RES_SCALE, INV_V_MAX, INV_ACC_SCALE = 12, 14, 16  # pairs [u, w]
 INV_ERR_SCALE, INV_QDOT_SCALE = 18, 24  # six each
-CFG_SIZE = 30
+# sensor noise: HAS_NOISE (0: none, 1: Box-Muller, 2: ziggurat, rng.NOISE_METHODS' order
+# + 1), then the five stds [x, y, psi, u, w] from NOISE_STD on
+HAS_NOISE, NOISE_STD = 30, 31
+CFG_SIZE = 36
+NOISE_BOX_MULLER, NOISE_ZIGGURAT = 1, 2
+#: normals of the sensor noise per formation (3 robots x [x, y, psi, u, w])
+NOISE_LANES = 15
 
 # error codes returned by the kernel
 OK, PATH_STOPPED = 0, 2
@@ -54,7 +62,7 @@ def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
 
 
 @jit
-def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, coef, a, limits, noise,
+def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, coef, a, limits, episode,
              plan, ctrl, comp, buf, obs, reward, flags, stats):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations.
 
@@ -67,7 +75,14 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
             (N,) int64 steps since reset, (N, 3, 2), (N, 3, 2), (N, 3, 6), (N, 3), (4,).
         trig: (2, N, 3) scratch: cos, sin of the headings from the integrator (saves three
             sincos per formation when the heading is measured without noise).
-        noise: (N, 3, 5) measurement noise [x, y, psi, u, w] of this step (zeros: none).
+        episode: the simulator's per-formation bookkeeping (seed (N,) uint64, episode (N,)
+            uint64, theta (N, 3, 6), payload_at (N,) int64, payload_factor (N,)). Stepping
+            applies the payload events due (theta and coef of those formations, before the
+            integration, as BatchSimulator.apply_events does); the sensor noise of a
+            measured formation is drawn here, from its (seed, episode, step) on
+            STREAM_NOISE, the numbers of ``BatchSimulator.measurement_noise`` to the bit
+            (same compiled hash, Box-Muller or ziggurat), only for the formations
+            measured and only if cfg[HAS_NOISE].
         plan: (offset, velocity, [amplitude, frequency, phase], times, shapes, transition,
             tables, index) (``PlanTable.arrays``): a tabulated formation (index[n, 0] >= 0)
             reads row min(steps, K) of its table (after its end the last row holds with
@@ -92,8 +107,15 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
     amp, freq, phase = terms[0], terms[1], terms[2]
     kappa, sat, rate_clip, prev_vd = ctrl
     kind, theta, bounds, adapt, gains = comp
+    seeds, episodes, true_theta, payload_at, payload_factor = episode
     if stepping:  # the caller has checked that every action is finite
         for n in range(n_form):
+            if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
+                f = payload_factor[n]
+                for i in range(3):
+                    for j in PAYLOAD_THETA:
+                        true_theta[n, i, j] *= f
+                    coefficients_row(true_theta[n, i], coef[n, i])
             for i in range(3):
                 for j in range(2):
                     u = min(max(action[n, i, j], -1.0), 1.0)
@@ -108,6 +130,11 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
                     delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits,
                     trig.reshape(2, m))
     code = OK
+    noise_method = int(cfg[HAS_NOISE])
+    uni = np.empty(2 * NOISE_LANES)
+    z = np.zeros(NOISE_LANES)  # stays 0 without noise
+    std = cfg[NOISE_STD:NOISE_STD + 5]
+    stream = np.uint64(STREAM_NOISE)
     x = np.empty(6)
     cpsi = np.empty(3)
     spsi = np.empty(3)
@@ -125,16 +152,22 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         finite = math.isfinite(total)
         if not finite:
             state[:, n, :] = 0.0
-        # measurement
+        # measurement (noise: z * std, lane 5 i + c, as measurement_noise's reshape)
+        if noise_method == NOISE_BOX_MULLER:
+            uniform_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, uni)
+            box_muller_row(uni, z)
+        elif noise_method == NOISE_ZIGGURAT:
+            ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z)
         for i in range(3):
             for c in range(3):
-                pose[n, i, c] = state[c, n, i] + noise[n, i, c]
-            if noise[n, i, 2] != 0.0:
+                pose[n, i, c] = state[c, n, i] + z[5 * i + c] * std[c]
+            e_psi = z[5 * i + 2] * std[2]
+            if e_psi != 0.0:
                 pose[n, i, 2] = wrap(pose[n, i, 2])
-            vel[n, i, 0] = state[3, n, i] + noise[n, i, 3]
-            vel[n, i, 1] = state[4, n, i] + noise[n, i, 4]
+            vel[n, i, 0] = state[3, n, i] + z[5 * i + 3] * std[3]
+            vel[n, i, 1] = state[4, n, i] + z[5 * i + 4] * std[4]
             x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
-            if stepping and finite and noise[n, i, 2] == 0.0:
+            if stepping and finite and e_psi == 0.0:
                 cpsi[i], spsi[i] = trig[0, n, i], trig[1, n, i]
             else:
                 cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])

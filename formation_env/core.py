@@ -35,7 +35,7 @@ import numpy as np
 from formation_env import geometry
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.planning import FormationPlan, PlanTable
-from formation_env.rng import entropy_seed, formation_keys
+from formation_env.rng import NOISE_METHODS, entropy_seed, formation_keys
 from formation_env.robots import RobotParams, preset_theta
 from formation_env.scenarios import Scenario, get_scenario
 from formation_env.simulator import BatchSimulator
@@ -154,6 +154,8 @@ class FormationCore:
         reward: reward weights.
         collision_distance: [m] two robots closer than this end the episode.
         divergence_error: ||q_err_P|| + ||q_err_S|| above this ends the episode.
+        noise_method: the sensor noise's normals, "box-muller" (default) or "ziggurat"
+            (~6x cheaper, other numbers; the noisy scenarios' largest cost at large N).
     """
 
     def __init__(
@@ -172,6 +174,7 @@ class FormationCore:
         reward: RewardWeights | None = None,
         collision_distance: float = 0.3,
         divergence_error: float = 5.0,
+        noise_method: str = "box-muller",
     ) -> None:
         if not isinstance(action_layer, str) or action_layer not in ACTION_LAYERS:
             raise ConfigError(f"unknown action_layer {action_layer!r}; known: {', '.join(ACTION_LAYERS)}")
@@ -188,7 +191,8 @@ class FormationCore:
             raise ConfigError(f"action_layer {action_layer!r} maps actions to v_ref = a * ref_max and "
                               f"needs finite velocity limits (ActuatorLimits u_max, w_max), got "
                               f"{lim.u_max}, {lim.w_max}")
-        self.sim = BatchSimulator(num_formations, self.robot, dt, substeps, self._scenario.randomization)
+        self.sim = BatchSimulator(num_formations, self.robot, dt, substeps, self._scenario.randomization,
+                                  noise_method)
         self.n = self.sim.num_formations
         self.dt = self.sim.dt
         self._max_cycles_arg = None if max_cycles is None else config_int(max_cycles, "max_cycles")
@@ -225,7 +229,6 @@ class FormationCore:
         self._flags = np.zeros((n, 5), dtype=bool)  # terminated, truncated, collision, diverged, degenerate
         # running episode indexes: sum Ts ||e|| (P_F, S_F), sum t Ts ||e||, sum Ts ||e||^2, effort
         self._stats = np.zeros((n, 7))
-        self._no_noise = np.zeros((n, 3, 5))
         self._everyone = np.ones(n, dtype=bool)
         self._cfg = self._kernel_config()
         if self._controller is not None:
@@ -248,6 +251,9 @@ class FormationCore:
         cfg[k.INV_ACC_SCALE:k.INV_ACC_SCALE + 2] = 1.0 / self.acc_scale
         cfg[k.INV_ERR_SCALE:k.INV_ERR_SCALE + 6] = 1.0 / _ERR_SCALE
         cfg[k.INV_QDOT_SCALE:k.INV_QDOT_SCALE + 6] = 1.0 / _QDOT_SCALE
+        r = self.sim.randomization  # the kernel draws the sensor noise itself
+        cfg[k.HAS_NOISE] = NOISE_METHODS.index(self.sim.noise_method) + 1 if r.has_noise else 0
+        cfg[k.NOISE_STD:k.NOISE_STD + 5] = (*r.pose_noise, *r.vel_noise)
         return cfg
 
     # ------------------------------------------------------------------ construction
@@ -374,7 +380,7 @@ class FormationCore:
         else:
             active = np.zeros(self.n, dtype=bool)
             active[idx] = True
-        self._run_kernel(False, active, self._buf[-1], ahead=0)
+        self._run_kernel(False, active, self._buf[-1])
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -408,21 +414,21 @@ class FormationCore:
         # checked here, before the payload events and the kernel change anything
         if not np.isfinite(arr).all():
             raise InputError("action contains NaN or inf")
-        self.sim.apply_events()
+        # (the kernel applies the payload events due, before it integrates)
         # a fresh observation array each step (cheaper than filling one buffer and copying
         # it out); a partial reset afterwards writes its rows into this same array
         self._obs = np.empty_like(self._obs)
-        self._run_kernel(True, self._everyone, arr, ahead=1)
+        self._run_kernel(True, self._everyone, arr)
 
-    def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray, ahead: int) -> None:
+    def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray) -> None:
         from formation_env import _step_kernel as k
 
         sim = self.sim
-        noise = sim.measurement_noise(ahead)
-        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._trig, sim._ep.step,
-                          sim._ref_max,
-                          sim._ep.delta, sim._coef, sim._a, sim._limits,
-                          self._no_noise if noise is None else noise, self._plans.arrays,
+        ep = sim._ep
+        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._trig, ep.step,
+                          sim._ref_max, ep.delta, sim._coef, sim._a, sim._limits,
+                          (ep.seed, ep.episode, ep.theta, ep.payload_at, ep.payload_factor),
+                          self._plans.arrays,
                           self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
                           self._flags, self._stats)
         if code == k.PATH_STOPPED:  # the plan's own check gives the message

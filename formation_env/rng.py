@@ -4,7 +4,8 @@ A draw is a pure function of (formation seed, episode, step, stream, lane): form
 of a batch seeded ``s`` gets seed ``s + k`` (the SB3/Gymnasium vector convention), and its
 numbers do not depend on how many formations share the batch or on the order in which
 they are reset. The hash is splitmix64's finaliser applied to a combination of the
-counters; uniforms take the top 53 bits, normals come from Box-Muller. The hash is compiled
+counters; uniforms take the top 53 bits, normals come from Box-Muller (:func:`normal`) or
+the ziggurat (:func:`ziggurat_normal`, ~6x cheaper). The hash is compiled
 (:mod:`formation_env._rng_kernel`): a reset draws a few dozen numbers for a handful of
 formations, where numpy's per-call cost dominated.
 """
@@ -13,12 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STREAM_NOISE", "STREAM_OFFSET", "STREAM_RESET", "entropy_seed", "formation_keys", "normal",
-           "seed_key", "uniform"]
+__all__ = ["NOISE_METHODS", "STREAM_NOISE", "STREAM_OFFSET", "STREAM_RESET", "entropy_seed",
+           "formation_keys", "normal", "sensor_normal", "seed_key", "uniform", "ziggurat_normal"]
 
 STREAM_RESET = 1  #: randomisation drawn at reset (theta scaling, offsets, events)
 STREAM_NOISE = 2  #: sensor noise drawn every step
 STREAM_OFFSET = 3  #: initial pose offsets drawn at reset
+
+#: How the sensor noise's normals are drawn (both from the same counters, STREAM_NOISE):
+#: "box-muller" (the default: the numbers of every release so far) or "ziggurat" (~6x
+#: cheaper; the env step's largest cost on the noisy scenarios, other numbers). Chosen per
+#: simulator / env (``noise_method=``), so a run's configuration says which.
+NOISE_METHODS = ("box-muller", "ziggurat")
 
 def _counters(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int) -> tuple[np.ndarray, ...]:
     seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1)
@@ -48,6 +55,29 @@ def normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, strea
     out = np.empty((u.shape[0], lanes))
     box_muller(u, out)
     return out
+
+
+def ziggurat_normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, stream: int,
+                    lanes: int) -> np.ndarray:
+    """Standard normal floats, shape (N, lanes), by the ziggurat: lane j's normal is a pure
+    function of (seed, episode, step, stream, j), as :func:`normal`'s (other numbers)."""
+    from formation_env._rng_kernel import ziggurat_batch
+
+    counters = _counters(seeds, episode, step)
+    out = np.empty((counters[0].shape[0], lanes))
+    ziggurat_batch(*counters, np.uint64(stream), out)
+    return out
+
+
+def sensor_normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, lanes: int,
+                  method: str = "box-muller") -> np.ndarray:
+    """The sensor noise's normals (STREAM_NOISE) by ``method`` (one of :data:`NOISE_METHODS`)."""
+    if method not in NOISE_METHODS:
+        from formation_env.errors import ConfigError
+
+        raise ConfigError(f"unknown noise method {method!r}; known: {', '.join(NOISE_METHODS)}")
+    draw = normal if method == "box-muller" else ziggurat_normal
+    return draw(seeds, episode, step, STREAM_NOISE, lanes)
 
 
 _KEY_SPACE = 1 << 64

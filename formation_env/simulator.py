@@ -15,10 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_env import rng
 from formation_env.dynamics import coefficients, rk4_step
 from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import wrap_angle
-from formation_env.rng import STREAM_NOISE, entropy_seed, formation_keys, normal, seed_key
+from formation_env.rng import entropy_seed, formation_keys, seed_key
 from formation_env.robots import RobotParams, validate_theta
 from formation_env.validation import as_finite_array, config_int, config_real
 
@@ -115,6 +116,8 @@ class BatchSimulator:
         dt: control period Ts [s] (zero-order hold of v_ref).
         substeps: RK4 substeps per control period.
         randomization: per-episode domain randomisation.
+        noise_method: how the sensor noise's normals are drawn ("box-muller", the default,
+            or "ziggurat": ~6x cheaper, other numbers; :data:`formation_env.rng.NOISE_METHODS`).
 
     State layout (components, each (N, 3)): x, y [m] of the point of interest, psi [rad]
     (wrapped to [-pi, pi)), u [m/s], w [rad/s].
@@ -127,6 +130,7 @@ class BatchSimulator:
         dt: float = 0.1,
         substeps: int = 4,
         randomization: Randomization | None = None,
+        noise_method: str = "box-muller",
     ) -> None:
         if isinstance(num_formations, bool) or not isinstance(num_formations, (int, np.integer)) \
                 or num_formations < 1:
@@ -140,6 +144,11 @@ class BatchSimulator:
         self.dt = config_real(dt, "dt", low=0.0, strict=True)  # [s]
         self.substeps = config_int(substeps, "substeps")
         self.randomization = randomization or Randomization()
+        if noise_method not in rng.NOISE_METHODS:
+            raise ConfigError(f"unknown noise_method {noise_method!r}; known: "
+                              f"{', '.join(rng.NOISE_METHODS)}")
+        #: how the sensor noise's normals are drawn (rng.NOISE_METHODS); the env step reads it too
+        self.noise_method = noise_method
         lim = self.robot.limits
         self._limits = np.array([lim.u_max, lim.w_max, lim.du_max, lim.dw_max])
         n = self.num_formations
@@ -352,10 +361,12 @@ class BatchSimulator:
 
     def measurement_noise(self, ahead: int = 0) -> np.ndarray | None:
         """(N, 3, 5) sensor noise [x, y, psi, u, w] of the step ``ahead`` steps from now
-        (each formation's (seed, episode, step + ahead)), or None without noise."""
+        (each formation's (seed, episode, step + ahead)), or None without noise; normals by
+        :attr:`noise_method`. The env step draws the same numbers inside its kernel."""
         r = self.randomization
         if not r.has_noise:
             return None
         ep = self._ep
-        z = normal(ep.seed, ep.episode, ep.step + ahead, STREAM_NOISE, 15).reshape(-1, 3, 5)
+        z = rng.sensor_normal(ep.seed, ep.episode, ep.step + ahead, 15, self.noise_method)
+        z = z.reshape(-1, 3, 5)
         return z * np.array([*r.pose_noise, *r.vel_noise])

@@ -38,3 +38,25 @@ def test_normals_are_box_muller_of_those_uniforms_and_look_normal():
     np.testing.assert_allclose(z, np.sqrt(-2 * np.log1p(-u[:, :3])) * np.cos(2 * np.pi * u[:, 3:]),
                                rtol=1e-12, atol=1e-14)
     assert abs(z.mean()) < 0.02 and abs(z.std() - 1) < 0.02
+
+
+
+def test_the_ziggurat_tables_are_layers_of_equal_area():
+    """Marsaglia & Tsang's construction (the algorithm: test_throughput_paths.py): layer i
+    (1..255) is a rectangle of width x_i = w[i] 2**52 and height f[i-1] - f[i], f = exp(-x^2/2),
+    each of area v; the base strip (width r to height f(r)) plus the tail beyond r is v too
+    (sampled as a strip of width q = w[0] 2**52), and k[i] / 2**52 = x_{i-1} / x_i is the
+    part of a layer under the curve for sure."""
+    import math
+
+    from formation_env._rng_kernel import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
+
+    v, x = 4.92867323399e-3, _ZIG_W * 2.0**52
+    areas = x[1:] * (_ZIG_F[:-1] - _ZIG_F[1:])
+    np.testing.assert_allclose(areas, v, rtol=1e-6)
+    np.testing.assert_allclose(_ZIG_F[1:], np.exp(-0.5 * x[1:] ** 2), rtol=1e-12)
+    assert _ZIG_F[0] == 1.0 and abs(x[0] * math.exp(-0.5 * _ZIG_R**2) - v) < 1e-15  # base: q f(r) = v
+    base = _ZIG_R * math.exp(-0.5 * _ZIG_R**2) + math.sqrt(math.pi / 2) * math.erfc(_ZIG_R / math.sqrt(2))
+    assert abs(base - v) < 1e-9
+    np.testing.assert_allclose(_ZIG_K[2:] / 2.0**52, x[1:-1] / x[2:], rtol=1e-12)
+    assert x[255] == _ZIG_R and _ZIG_K[1] == 0

@@ -90,9 +90,11 @@ def test_payload_event_scales_mass_terms_at_its_time():
     np.testing.assert_array_equal(sim.theta, after)  # applied once only
 
 
-def test_noise_is_zero_mean_with_the_configured_std_and_repeatable():
+@pytest.mark.parametrize("method", ["box-muller", "ziggurat"])
+def test_noise_is_zero_mean_with_the_configured_std_and_repeatable(method):
     rand = Randomization(pose_noise=(0.02, 0.02, 0.05), vel_noise=(0.01, 0.03))
-    sim = BatchSimulator(4000, randomization=rand)
+    sim = BatchSimulator(4000, randomization=rand, noise_method=method)
+    assert sim.noise_method == method
     sim.reset(POSE0, seed=1)
     pose, vel = sim.measure()
     np.testing.assert_array_equal(pose, sim.measure()[0])
