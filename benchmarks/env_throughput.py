@@ -2,7 +2,7 @@
 
     python benchmarks/env_throughput.py [--seconds 2] [--num-envs 4096] [--no-peers]
         [--scenario NAME ...] [--all-scenarios] [--layers velocity ...] [--noise-method M]
-        [--json PATH]
+        [--num-threads T] [--json PATH]
 
 * single env: ``formation_env.parallel_env`` steps/s (one step = all 3 agents act once,
   dict API included, auto-reset on episode end) against mpe2 ``simple_spread_v3``
@@ -14,6 +14,9 @@
 
 ``--scenario`` (repeatable) picks the scenarios (default: ``paper``); ``--all-scenarios``
 runs paper, train and every test_* scenario of :data:`formation_env.scenarios.SCENARIOS`.
+``--num-threads T`` runs the batched env with ``num_threads=T`` (its step kernel over T
+formation ranges at once; default 1; VMAS keeps its one torch thread, so quote such a
+ratio as "T threads vs 1").
 The peers are measured once per run (their task does not change with our scenario) and
 every ratio is to that same-run figure. Figures are medians over several windows; the
 machine is shared, so quote ratios (and medians over runs), not absolute rates.
@@ -60,9 +63,11 @@ def parallel_rate(seconds: float, layer: str, scenario: str = "paper", noise: st
     return _median_rate(step, seconds, 5)
 
 
-def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller") -> float:
+def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller",
+             threads: int = 1) -> float:
     """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included)."""
-    venv = make_vec_env(n, action_layer=layer, scenario=scenario, noise_method=noise)
+    kwargs = {"num_threads": threads} if threads != 1 else {}  # (the default: any version)
+    venv = make_vec_env(n, action_layer=layer, scenario=scenario, noise_method=noise, **kwargs)
     venv.seed(0)
     venv.reset()
     rng = np.random.default_rng(0)
@@ -75,7 +80,10 @@ def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise:
         count += 1
         return n
 
-    return _median_rate(step, seconds, 5)
+    try:
+        return _median_rate(step, seconds, 5)
+    finally:
+        venv.close()
 
 
 def scenario_names(args: argparse.Namespace) -> list[str]:
@@ -104,6 +112,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
     p.add_argument("--noise-method", choices=("box-muller", "ziggurat"), default="box-muller",
                    help="the envs' noise_method")
+    p.add_argument("--num-threads", type=int, default=1, help="the batched env's num_threads")
     p.add_argument("--json", type=Path, help="also write the figures here")
     args = p.parse_args(argv)
     names = scenario_names(args)
@@ -115,14 +124,15 @@ def main(argv: list[str] | None = None) -> dict:
         vmas = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1)
         print(f"peers (this run): mpe2 simple_spread_v3 N=1 {mpe:,.0f} steps/s, VMAS navigation "
               f"N={args.num_envs} 1 thread {vmas:,.0f} env-steps/s")
-    result: dict = {"mpe2": mpe, "vmas": vmas, "num_envs": args.num_envs, "scenarios": {}}
+    result: dict = {"mpe2": mpe, "vmas": vmas, "num_envs": args.num_envs,
+                    "num_threads": args.num_threads, "scenarios": {}}
     for name in names:
         rows = result["scenarios"][name] = {}
         print(f"\nscenario {name}: median steps/s (ratio to the peer of this run)")
         print(f"  {'layer':<13} {'N=1':>9} {'vs mpe2':>8}  {f'N={args.num_envs}':>11} {'vs VMAS':>8}")
         for layer in args.layers:
             r1 = parallel_rate(args.seconds, layer, name, args.noise_method)
-            rn = vec_rate(args.num_envs, args.seconds, layer, name, args.noise_method)
+            rn = vec_rate(args.num_envs, args.seconds, layer, name, args.noise_method, args.num_threads)
             rows[layer] = {"n1": r1, "nN": rn}
             print(f"  {layer:<13} {r1:>9,.0f} {_ratio(r1, mpe):>8}  {rn:>11,.0f} {_ratio(rn, vmas):>8}",
                   flush=True)

@@ -244,9 +244,12 @@ def _announce_compiling() -> None:
               f"{cache_dir()})", file=sys.stderr, flush=True)
 
 
-def jit(fn: Callable) -> Callable:
-    """``numba.njit`` cached in :func:`cache_dir` (in memory if there is none)."""
-    dispatcher = numba.njit(fn)
+def jit(fn: Callable | None = None, *, nogil: bool = False) -> Callable:
+    """``numba.njit`` cached in :func:`cache_dir` (in memory if there is none); ``@jit`` or
+    ``@jit(nogil=True)`` (releases the GIL while it runs, for callers on several threads)."""
+    if fn is None:
+        return lambda f: jit(f, nogil=nogil)
+    dispatcher = numba.njit(nogil=nogil)(fn)
     # Not a dispatcher under NUMBA_DISABLE_JIT; a function without a source file has no stamp.
     if isinstance(dispatcher, registry.CPUDispatcher) and os.path.isfile(inspect.getfile(fn)) \
             and cache_dir() is not None:

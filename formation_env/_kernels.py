@@ -103,7 +103,14 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):
     once per step and carried through the stages and substeps by exact rotations; its final
     value goes to ``trig`` (2, M) (the env step's measurement reuses it).
     """
-    m_total = state.shape[1]
+    rk4_range(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig, 0, state.shape[1])
+
+
+@jit
+def rk4_range(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig, lo, hi):  # pragma: no cover
+    """:func:`rk4_inplace` for robots lo..hi - 1 only (the others untouched): the env step
+    run in threads gives each its own range. Each robot's numbers do not depend on which
+    others share its block, so any split gives the same bits."""
     # limits as scalars: loads from an array inside the loop are repeated (aliasing), ~2.5x
     L0, L1, L2, L3 = lim[0], lim[1], lim[2], lim[3]
     h = dt / substeps
@@ -120,8 +127,8 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):
     WR = np.empty(BLOCK)
     C = np.empty((6, BLOCK))
     A = np.empty(BLOCK)
-    for start in range(0, m_total, BLOCK):
-        n = min(BLOCK, m_total - start)
+    for start in range(lo, hi, BLOCK):
+        n = min(BLOCK, hi - start)
         for k in range(n):
             m = start + k
             X[k], Y[k], P[k] = state[0, m], state[1, m], state[2, m]

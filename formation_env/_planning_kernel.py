@@ -22,27 +22,36 @@ from formation_env.planning import MIN_PATH_SPEED
 
 
 @inline
-def _axis(offset, velocity, amp, freq, phase, n, i, t):  # pragma: no cover - compiled
-    """Position, velocity, acceleration of axis i (0: x, 1: y) of formation n's centroid."""
-    pos, vel, acc = offset[n, i] + velocity[n, i] * t, velocity[n, i], 0.0
-    for k in range(amp.shape[2]):
-        if amp[n, i, k] == 0.0:  # padding (and the paper's x axis): nothing to add
-            continue
-        arg = freq[n, i, k] * t + phase[n, i, k]
-        aw = amp[n, i, k] * freq[n, i, k]
-        s = math.sin(arg)
-        pos += amp[n, i, k] * s
-        vel += aw * math.cos(arg)
-        acc -= aw * freq[n, i, k] * s
-    return pos, vel, acc
-
-
-@inline
 def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - compiled
     """Centroid (x, y) [m], (x', y') [m/s], (x'', y'') [m/s^2] of formation n at t [s]:
-    c(t) = offset + velocity t + sum_k A_k sin(w_k t + phi_k) per axis."""
-    px, vx, ax = _axis(offset, velocity, amp, freq, phase, n, 0, t)
-    py, vy, ay = _axis(offset, velocity, amp, freq, phase, n, 1, t)
+    c(t) = offset + velocity t + sum_k A_k sin(w_k t + phi_k) per axis.
+
+    A term whose x and y share frequency and phase (a rotated sinusoid: every term of the
+    random smooth and lemniscate families) takes one sin and one cos for both axes; the
+    others one each per axis. Either way each axis sums the same products in the same
+    order (k ascending), so the numbers do not depend on the sharing. Zero amplitudes
+    (padding, the paper's x axis) add nothing and are skipped."""
+    px, vx, ax = offset[n, 0] + velocity[n, 0] * t, velocity[n, 0], 0.0
+    py, vy, ay = offset[n, 1] + velocity[n, 1] * t, velocity[n, 1], 0.0
+    for k in range(amp.shape[2]):
+        a0, a1 = amp[n, 0, k], amp[n, 1, k]
+        f0, f1 = freq[n, 0, k], freq[n, 1, k]
+        s = c = 0.0
+        if a0 != 0.0:
+            arg = f0 * t + phase[n, 0, k]
+            s, c = math.sin(arg), math.cos(arg)
+            aw = a0 * f0
+            px += a0 * s
+            vx += aw * c
+            ax -= aw * f0 * s
+        if a1 != 0.0:
+            if a0 == 0.0 or f0 != f1 or phase[n, 0, k] != phase[n, 1, k]:  # else: the same arg
+                arg = f1 * t + phase[n, 1, k]
+                s, c = math.sin(arg), math.cos(arg)
+            aw = a1 * f1
+            py += a1 * s
+            vy += aw * c
+            ay -= aw * f1 * s
     return px, py, vx, vy, ax, ay
 
 
@@ -241,3 +250,99 @@ def waypoint_batch(times, points, tangents, shape_times, shape_values, t, q, qdo
                 and bad < 0:
             bad = n
     return bad
+
+
+# ------------------------------------------------------------------ random plans
+#: random_plan's family codes (the index in planning.FAMILIES)
+_CIRCLE, _LEMNISCATE, _LINE, _SMOOTH = 0, 1, 2, 3
+
+
+@jit
+def random_plan_rows(u, codes, cst, family, offset, velocity, amp, freq, phase, times,
+                     shapes):  # pragma: no cover - compiled
+    """The arithmetic of :func:`formation_env.planning.random_plan`, one formation at a time
+    (its numpy form made ~60 small array operations, ~240 us for the ~36 plans an env of
+    4096 formations redraws per step). Same operations in the same order, so the same
+    numbers to the last bit (sums over terms left to right, as numpy's reductions of these
+    short rows; the tests compare against a frozen copy of the numpy form).
+
+    u: (n, L) uniforms of the plan draw; codes: (F,) int64, the allowed families' codes
+    (_CIRCLE, ...); cst: [v_lo, v_hi, r_min, box, s_lo, s_hi, b_lo, b_hi, g_lo, g_hi,
+    slope, 1 + slope^2, f_lo, f_hi - f_lo, ratio lo, ratio hi - lo, lemniscate curvature].
+    The lanes of u are planning's _L_* layout (literal here). Writes family (n,) int64
+    (index into the allowed families), offset, velocity (n, 2),
+    amp, freq, phase (n, 2, 3) (zeros where unused: the caller passes zeroed arrays),
+    times (n, M), shapes (n, M + 1, 3).
+    """
+    n_fam = codes.shape[0]
+    v_lo, v_hi, r_min, box = cst[0], cst[1], cst[2], cst[3]
+    s_lo, s_hi, b_lo, b_hi, g_lo, g_hi = cst[4], cst[5], cst[6], cst[7], cst[8], cst[9]
+    slope, slope_1, f_lo, f_span, q_lo, q_span, curv = cst[10], cst[11], cst[12], cst[13], cst[14], \
+        cst[15], cst[16]
+    two_pi = 2.0 * math.pi
+    m = times.shape[1]
+    k_terms = amp.shape[2]
+    l_sched = 11 + 3 * k_terms
+    for n in range(u.shape[0]):
+        f = min(int(u[n, 0] * n_fam), n_fam - 1)
+        family[n] = f
+        code = codes[f]
+        sx, sy = box * (2.0 * u[n, 1] - 1.0), box * (2.0 * u[n, 2] - 1.0)
+        rot = 0.0 + (two_pi - 0.0) * u[n, 3]
+        cos_r, sin_r = math.cos(rot), math.sin(rot)
+        speed = v_lo + (v_hi - v_lo) * u[n, 4]
+        phase0 = 0.0 + (two_pi - 0.0) * u[n, 6]
+        if code == _CIRCLE:
+            radius = r_min + (3.0 * r_min - r_min) * u[n, 7]
+            w = (1.0 if u[n, 5] < 0.5 else -1.0) * speed / radius
+            amp[n, 0, 0], amp[n, 1, 0] = radius, radius
+            freq[n, 0, 0], freq[n, 1, 0] = w, w
+            phase[n, 0, 0], phase[n, 1, 0] = phase0 + math.pi / 2.0, phase0
+        elif code == _LEMNISCATE:
+            ratio = q_lo + q_span * u[n, 8]
+            a_l = (1.0 + (1.5 - 1.0) * u[n, 9]) * curv * r_min
+            b_l = ratio * a_l
+            w = speed / math.hypot(a_l, 2.0 * b_l)
+            amp[n, 0, 0], amp[n, 1, 0] = a_l * cos_r, a_l * sin_r
+            amp[n, 0, 1], amp[n, 1, 1] = -b_l * sin_r, b_l * cos_r
+            freq[n, 0, 0], freq[n, 1, 0] = w, w
+            freq[n, 0, 1], freq[n, 1, 1] = 2.0 * w, 2.0 * w
+            phase[n, 0, 0], phase[n, 1, 0] = phase0, phase0
+            phase[n, 0, 1], phase[n, 1, 1] = 2.0 * phase0, 2.0 * phase0
+        elif code == _LINE:
+            velocity[n, 0], velocity[n, 1] = speed * cos_r, speed * sin_r
+        else:  # smooth
+            drift = speed / math.sqrt(slope_1)
+            s1, s2 = 0.0, 0.0  # numpy's row sums: left to right
+            for k in range(k_terms):
+                w = f_lo + f_span * u[n, 11 + k]
+                wt = 0.1 + 0.9 * u[n, 11 + k_terms + k]
+                if k == 0:
+                    s1, s2 = wt * w, wt * (w * w)
+                else:
+                    s1 += wt * w
+                    s2 += wt * (w * w)
+            scale = (0.25 + (1.0 - 0.25) * u[n, 10]) * min(slope * drift / s1, drift * drift / r_min / s2)
+            velocity[n, 0], velocity[n, 1] = drift * cos_r, drift * sin_r
+            for k in range(k_terms):
+                w = f_lo + f_span * u[n, 11 + k]
+                a_s = scale * (0.1 + 0.9 * u[n, 11 + k_terms + k])
+                ph = two_pi * u[n, 11 + 2 * k_terms + k]
+                amp[n, 0, k], amp[n, 1, k] = -a_s * sin_r, a_s * cos_r
+                freq[n, 0, k], freq[n, 1, k] = w, w
+                phase[n, 0, k], phase[n, 1, k] = ph, ph
+        for i in range(2):  # the centroid starts at (sx, sy)
+            total = amp[n, i, 0] * math.sin(phase[n, i, 0])
+            for k in range(1, k_terms):
+                total += amp[n, i, k] * math.sin(phase[n, i, k])
+            offset[n, i] = (sx if i == 0 else sy) - total
+        elapsed = 0.0
+        for j in range(m):
+            gap = g_lo + (g_hi - g_lo) * u[n, l_sched + j]
+            elapsed = gap if j == 0 else elapsed + gap
+            times[n, j] = elapsed
+        for j in range(m + 1):
+            base = l_sched + m + 3 * j
+            shapes[n, j, 0] = s_lo + (s_hi - s_lo) * u[n, base]
+            shapes[n, j, 1] = s_lo + (s_hi - s_lo) * u[n, base + 1]
+            shapes[n, j, 2] = b_lo + (b_hi - b_lo) * u[n, base + 2]

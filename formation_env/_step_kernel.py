@@ -30,7 +30,7 @@ from baselines._kernels import (
 )
 from formation_env._geometry_kernel import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env._jit import inline, jit
-from formation_env._kernels import PAYLOAD_THETA, coefficients_row, rk4_inplace
+from formation_env._kernels import PAYLOAD_THETA, coefficients_row, rk4_range
 from formation_env._planning_kernel import path_pose, shape_point, table_point
 from formation_env._rng_kernel import box_muller_row, uniform_row, ziggurat_row
 from formation_env.rng import STREAM_NOISE
@@ -61,10 +61,16 @@ def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
     obs[n, i, k] = min(max(value, -clip), clip)
 
 
-@jit
+@jit(nogil=True)  # num_threads > 1 runs it on several threads at once
 def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, coef, a, limits, episode,
-             plan, ctrl, comp, buf, obs, reward, flags, stats):  # pragma: no cover - compiled
-    """One env step (``stepping``) or the observation after a reset of the ``active`` formations.
+             plan, ctrl, comp, buf, obs, reward, flags, stats, lo, hi):  # pragma: no cover - compiled
+    """One env step (``stepping``) or the observation after a reset of the ``active`` formations,
+    for formations lo..hi - 1 only (the others untouched).
+
+    Compiled without the GIL: :class:`formation_env.core.FormationCore` with num_threads > 1
+    runs contiguous ranges in threads at once. Formations share nothing that is written
+    (each one's noise, integration, layers and outputs are its own rows), so any split
+    gives the same numbers as one call over all.
 
     Args:
         stepping: advance every formation by Ts first (else only observe ``active`` ones).
@@ -95,10 +101,12 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         obs: (N, 3, D) float32 output; reward: (N, 3) output.
         flags: (N, 5) bool output [terminated, truncated, collision, diverged, degenerate].
         stats: (N, 7) running [IAE_P, IAE_S, ITAE_P, ITAE_S, SSE_P, SSE_S, effort].
+        lo, hi: the formations this call handles.
     Returns:
         OK or PATH_STOPPED.
     """
     n_form = state.shape[1]
+    lo, hi = max(lo, 0), min(hi, n_form)
     dt = cfg[DT]
     layer = int(cfg[LAYER])
     clip = cfg[OBS_CLIP]
@@ -109,7 +117,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
     kind, theta, bounds, adapt, gains = comp
     seeds, episodes, true_theta, payload_at, payload_factor = episode
     if stepping:  # the caller has checked that every action is finite
-        for n in range(n_form):
+        for n in range(lo, hi):
             if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
                 f = payload_factor[n]
                 for i in range(3):
@@ -126,9 +134,9 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
                     v_ref[n, i, j] = min(max(r, -ref_max[n, i, j]), ref_max[n, i, j])
                     prev_a[n, i, j] = u
         m = n_form * 3
-        rk4_inplace(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2),
-                    delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits,
-                    trig.reshape(2, m))
+        rk4_range(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2),
+                  delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits,
+                  trig.reshape(2, m), 3 * lo, 3 * hi)
     code = OK
     noise_method = int(cfg[HAS_NOISE])
     uni = np.empty(2 * NOISE_LANES)
@@ -139,7 +147,7 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
     cpsi = np.empty(3)
     spsi = np.empty(3)
     q_dot_ref = np.empty(6)
-    for n in range(n_form):
+    for n in range(lo, hi):
         if stepping:
             steps[n] += 1
         elif not active[n]:
@@ -250,15 +258,16 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         stats[n, 5] += dt * (e_s * e_s)
         stats[n, 6] += dt * (effort / 3.0)
     if layer == RESIDUAL:  # the baseline compensator under the residual, in two passes
-        sat = np.empty((n_form, 3, 2))
-        for n in range(n_form):
+        sat = np.empty((max(hi - lo, 0), 3, 2))
+        for n in range(lo, hi):
             if stepping or active[n]:
-                saturation(v_d[n], vel[n], gains, sat[n])
-        for n in range(n_form):
+                saturation(v_d[n], vel[n], gains, sat[n - lo])
+        for n in range(lo, hi):
             if stepping or active[n]:
-                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat[n], dt,
+                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat[n - lo], dt,
                            v_base[n])
                 for i in range(3):
                     for j in range(2):
                         _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)
     return code
+

@@ -18,7 +18,8 @@ v_ref is then clipped to +-ref_max (the servo accepts no more).
 
 A step is one compiled call (:func:`formation_env._step_kernel.env_step`) over the
 simulator's arrays, the plan table, the controller's state (v_d history, theta^) and the
-buffers below; the Python here validates, allocates and hands out copies.
+buffers below (with ``num_threads`` T > 1: T calls at once, over contiguous formation
+ranges, same numbers); the Python here validates, allocates and hands out copies.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import inspect
 import numbers
 import warnings
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -156,6 +158,11 @@ class FormationCore:
         divergence_error: ||q_err_P|| + ||q_err_S|| above this ends the episode.
         noise_method: the sensor noise's normals, "box-muller" (default) or "ziggurat"
             (~6x cheaper, other numbers; the noisy scenarios' largest cost at large N).
+        num_threads: threads a step runs in (default 1). The formations are split into
+            that many contiguous ranges, each stepped by the compiled kernel (which
+            releases the GIL) in its own thread, the first in the caller's; the numbers
+            are the same as with one thread, bit for bit. Worth it at large N only (a
+            thread hand-off costs ~20-50 us; resets and infos stay single-threaded).
     """
 
     def __init__(
@@ -175,6 +182,7 @@ class FormationCore:
         collision_distance: float = 0.3,
         divergence_error: float = 5.0,
         noise_method: str = "box-muller",
+        num_threads: int = 1,
     ) -> None:
         if not isinstance(action_layer, str) or action_layer not in ACTION_LAYERS:
             raise ConfigError(f"unknown action_layer {action_layer!r}; known: {', '.join(ACTION_LAYERS)}")
@@ -235,6 +243,13 @@ class FormationCore:
             c = self._controller
             self._ctrl_static = (c.control.gain_array, c.control.saturation_array, c.differentiator.clip)
         self._no_comp = (0, np.zeros((n, 3, 6)), np.zeros((n, 2, 3, 6)), np.zeros(12), np.ones(4))
+        self.num_threads = config_int(num_threads, "num_threads")
+        # contiguous formation ranges, one per thread (no more threads than formations)
+        bounds = np.linspace(0, n, min(self.num_threads, n) + 1).round().astype(int).tolist()
+        self._ranges = tuple(zip(bounds[:-1], bounds[1:], strict=True))
+        self._pool: ThreadPoolExecutor | None = None
+        if len(self._ranges) > 1:
+            self._pool = ThreadPoolExecutor(len(self._ranges) - 1, thread_name_prefix="formation_env")
 
     def _kernel_config(self) -> np.ndarray:
         from formation_env import _step_kernel as k
@@ -425,14 +440,29 @@ class FormationCore:
 
         sim = self.sim
         ep = sim._ep
-        code = k.env_step(stepping, active, action, self._cfg, sim._state, sim._trig, ep.step,
-                          sim._ref_max, ep.delta, sim._coef, sim._a, sim._limits,
-                          (ep.seed, ep.episode, ep.theta, ep.payload_at, ep.payload_factor),
-                          self._plans.arrays,
-                          self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs, self._reward,
-                          self._flags, self._stats)
+        args = (stepping, active, action, self._cfg, sim._state, sim._trig, ep.step,
+                sim._ref_max, ep.delta, sim._coef, sim._a, sim._limits,
+                (ep.seed, ep.episode, ep.theta, ep.payload_at, ep.payload_factor),
+                self._plans.arrays, self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs,
+                self._reward, self._flags, self._stats)
+        if self._pool is None or not stepping:  # a reset's few formations: one call
+            code = k.env_step(*args, 0, self.n)
+        else:  # the other ranges in the pool, the first here; all finish before we return
+            futures = [self._pool.submit(k.env_step, *args, lo, hi) for lo, hi in self._ranges[1:]]
+            try:
+                code = k.env_step(*args, *self._ranges[0])
+            finally:
+                codes = [f.result() for f in futures]  # re-raises a thread's error
+            code = max([code, *codes])  # PATH_STOPPED (2) over OK (0)
         if code == k.PATH_STOPPED:  # the plan's own check gives the message
             self._plan(sim.t)
+
+    def close(self) -> None:
+        """Stop the step threads (num_threads > 1); the core still works afterwards, in one
+        thread. Idle threads also end when the core is garbage collected."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def _ctrl_arrays(self) -> tuple:
         c = self._controller

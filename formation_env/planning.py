@@ -1226,6 +1226,10 @@ _L_FAMILY, _L_START, _L_ROT, _L_SPEED, _L_DIR, _L_PHASE = 0, 1, 3, 4, 5, 6
 _L_RADIUS, _L_RATIO, _L_SIZE, _L_SCALE = 7, 8, 9, 10
 _L_SMOOTH = 11  # 3 x _SMOOTH_TERMS lanes: frequency, weight, phase
 _L_SCHEDULE = _L_SMOOTH + 3 * _SMOOTH_TERMS  # switch gaps, then shapes
+#: A lower bound on every random family's speed / the low end of speed_range: circle and
+#: line keep it, the smooth family >= 1 / sqrt(1 + 0.6^2) = 0.857, the lemniscate >= 0.4677
+#: (measured over B / A in [0.3, 0.5]; the minimum is at 0.5).
+_MIN_SPEED_FRACTION = 0.46
 
 
 def random_plan(
@@ -1301,75 +1305,30 @@ def random_plan(
         raise ConfigError(f"transition must be in [0, switch_gap low = {g_lo}] s, got {width!r}")
     m = int(num_switches)
 
+    from formation_env._planning_kernel import random_plan_rows
+
     u = uniform(seeds_arr, episodes, _PLAN_STEP, STREAM_RESET, _L_SCHEDULE + m + 3 * (m + 1))
-
-    def lane(j: int, lo: float = 0.0, hi: float = 1.0) -> np.ndarray:
-        return lo + (hi - lo) * u[:, j]
-
-    family = np.minimum((u[:, _L_FAMILY] * len(families)).astype(np.intp), len(families) - 1)
-    names = np.asarray(families)[family]
-    start = box * (2.0 * u[:, _L_START:_L_START + 2] - 1.0)
-    rot = lane(_L_ROT, 0.0, 2.0 * np.pi)  # direction of travel, counter-clockwise from +x
-    cos_r, sin_r = np.cos(rot), np.sin(rot)
-    speed = lane(_L_SPEED, v_lo, v_hi)
-    phase0 = lane(_L_PHASE, 0.0, 2.0 * np.pi)
-
-    k_terms = _SMOOTH_TERMS
-    amp, freq, phase = np.zeros((3, count, 2, k_terms))
-    velocity = np.zeros((count, 2))
-
-    # circle: radius R, w = +-v / R
-    is_c = names == "circle"
-    radius = lane(_L_RADIUS, r_min, 3.0 * r_min)
-    w_c = np.where(u[:, _L_DIR] < 0.5, 1.0, -1.0) * speed / radius
-    amp[is_c, :, 0] = radius[is_c, None]
-    freq[is_c, :, 0] = w_c[is_c, None]
-    phase[is_c, 0, 0] = phase0[is_c] + np.pi / 2.0
-    phase[is_c, 1, 0] = phase0[is_c]
-
-    # lemniscate: local (A sin(wt + f), B sin(2wt + 2f)) rotated by rot
-    is_l = names == "lemniscate"
-    ratio = lane(_L_RATIO, *_LEMNISCATE_RATIO)
-    a_l = lane(_L_SIZE, 1.0, 1.5) * _LEMNISCATE_CURVATURE * r_min
-    b_l = ratio * a_l
-    w_l = speed / np.hypot(a_l, 2.0 * b_l)
-    amp[is_l, 0, 0], amp[is_l, 1, 0] = (a_l * cos_r)[is_l], (a_l * sin_r)[is_l]
-    amp[is_l, 0, 1], amp[is_l, 1, 1] = (-b_l * sin_r)[is_l], (b_l * cos_r)[is_l]
-    freq[is_l, :, 0] = w_l[is_l, None]
-    freq[is_l, :, 1] = 2.0 * w_l[is_l, None]
-    phase[is_l, :, 0] = phase0[is_l, None]
-    phase[is_l, :, 1] = 2.0 * phase0[is_l, None]
-
-    # line
-    is_line = names == "line"
-    velocity[is_line] = (speed[:, None] * np.stack([cos_r, sin_r], axis=1))[is_line]
-
-    # smooth: drift V along rot, lateral sum_k A_k sin(w_k t + f_k) along the left normal
-    is_s = names == "smooth"
-    drift = speed / np.sqrt(1.0 + _SMOOTH_SLOPE**2)  # peak speed = speed
-    lanes = u[:, _L_SMOOTH:_L_SCHEDULE].reshape(count, 3, k_terms)
-    w_s = _SMOOTH_FREQ[0] + (_SMOOTH_FREQ[1] - _SMOOTH_FREQ[0]) * lanes[:, 0]
-    weight = 0.1 + 0.9 * lanes[:, 1]
-    scale = lane(_L_SCALE, 0.25, 1.0) * np.minimum(
-        _SMOOTH_SLOPE * drift / np.sum(weight * w_s, axis=1),
-        drift**2 / r_min / np.sum(weight * w_s**2, axis=1),
-    )
-    a_s = scale[:, None] * weight
-    velocity[is_s] = (drift[:, None] * np.stack([cos_r, sin_r], axis=1))[is_s]
-    amp[is_s, 0], amp[is_s, 1] = (-a_s * sin_r[:, None])[is_s], (a_s * cos_r[:, None])[is_s]
-    freq[is_s] = w_s[is_s, None]
-    phase[is_s] = 2.0 * np.pi * lanes[is_s, None, 2]
-
-    offset = start - np.sum(amp * np.sin(phase), axis=-1)  # centroid at start when t = 0
-    path = SinusoidPath(offset, velocity, amp, freq, phase)
-
-    gaps = g_lo + (g_hi - g_lo) * u[:, _L_SCHEDULE:_L_SCHEDULE + m]
-    raw = u[:, _L_SCHEDULE + m:].reshape(count, m + 1, 3)
-    shapes = np.empty_like(raw)
-    shapes[..., :2] = s_lo + (s_hi - s_lo) * raw[..., :2]
-    shapes[..., 2] = b_lo + (b_hi - b_lo) * raw[..., 2]
-    schedule = ShapeSchedule(np.cumsum(gaps, axis=1), shapes, width)
-    return FormationPlan(path, schedule, names)
+    # the arithmetic per formation, compiled (the numpy form was ~60 small array operations)
+    codes = np.array([FAMILIES.index(f) for f in families], dtype=np.int64)
+    cst = np.array([v_lo, v_hi, r_min, box, s_lo, s_hi, b_lo, b_hi, g_lo, g_hi,
+                    _SMOOTH_SLOPE, 1.0 + _SMOOTH_SLOPE**2, _SMOOTH_FREQ[0],
+                    _SMOOTH_FREQ[1] - _SMOOTH_FREQ[0], _LEMNISCATE_RATIO[0],
+                    _LEMNISCATE_RATIO[1] - _LEMNISCATE_RATIO[0], _LEMNISCATE_CURVATURE])
+    family = np.empty(count, dtype=np.int64)
+    offset, velocity = np.empty((count, 2)), np.zeros((count, 2))
+    amp, freq, phase = np.zeros((3, count, 2, _SMOOTH_TERMS))
+    times, shapes = np.empty((count, m)), np.empty((count, m + 1, 3))
+    random_plan_rows(u, codes, cst, family, offset, velocity, amp, freq, phase, times, shapes)
+    arrays = (offset, velocity, amp, freq, phase)
+    if _MIN_SPEED_FRACTION * v_lo > MIN_PATH_SPEED and all(np.isfinite(a).all() for a in arrays):
+        # every family keeps its speed >= 0.467 v_lo (see the docstring): certified by
+        # construction, so SinusoidPath's own check (which samples each lemniscate, ~0.1 ms
+        # for the ~36 plans an env of 4096 formations redraws per step) can only pass
+        path = SinusoidPath._trusted(**dict(zip(_PATH_FIELDS, arrays, strict=True)))
+    else:
+        path = SinusoidPath(*arrays)
+    schedule = ShapeSchedule(times, shapes, width)
+    return FormationPlan(path, schedule, np.asarray(families)[family])
 
 
 # --------------------------------------------------------------------------------------

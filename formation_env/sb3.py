@@ -139,7 +139,7 @@ class FormationVecEnv(VecEnv):
         return self._obs, rewards, dones, infos
 
     def close(self) -> None:
-        pass
+        self.core.close()  # the step threads, if num_threads > 1
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
         """SB3's VecEnv.set_options, but ``{"scenario": name}`` is checked and applied now
