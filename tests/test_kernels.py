@@ -1,24 +1,15 @@
 """The compiled kernels' counter-based RNG (the cache key: test_jit.py)."""
 
 import numpy as np
+from rng_reference import GOLDEN, MASK, counter_base, mix
 
 from formation_env import rng
 
-MASK = (1 << 64) - 1
-
 
 def _splitmix_reference(seed, episode, step, stream, lane):
-    """The hash of formation_env.rng in plain Python integers (independent of numba/numpy)."""
-    def mix(z):
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-        return z ^ (z >> 31)
-
-    golden = 0x9E3779B97F4A7C15
-    base = mix((seed * golden + golden) & MASK)
-    base = mix(base ^ ((episode * 0xD6E8FEB86659FD93) & MASK))
-    base = mix(base ^ ((step * 0xA0761D6478BD642F) & MASK) ^ ((stream * 0xE7037ED1A0B428DB) & MASK))
-    return (mix(base ^ (((lane + 1) * golden) & MASK)) >> 11) / 2.0**53
+    """The uniform of formation_env.rng in plain Python integers (independent of numba/numpy)."""
+    base = counter_base(seed, episode, step, stream)
+    return (mix(base ^ (((lane + 1) * GOLDEN) & MASK)) >> 11) / 2.0**53
 
 
 def test_uniforms_are_the_documented_hash():

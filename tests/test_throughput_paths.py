@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rng_reference import GOLDEN, MASK, counter_base, mix
 
 import formation_env
 from formation_env import _step_kernel as k
@@ -18,7 +19,6 @@ from formation_env.sb3 import make_vec_env
 from formation_env.scenarios import SCENARIOS
 from formation_env.simulator import PAYLOAD_THETA_INDICES
 
-MASK = (1 << 64) - 1
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
@@ -139,18 +139,10 @@ def _ziggurat_reference(seed, episode, step, stream, lane):
     """The ziggurat of formation_env._rng_kernel in Python integers and floats."""
     from formation_env._rng_kernel import _K_WORD, _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
 
-    def mix(z):
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-        return z ^ (z >> 31)
-
-    golden = 0x9E3779B97F4A7C15
-    base = mix((seed * golden + golden) & MASK)
-    base = mix(base ^ ((episode * 0xD6E8FEB86659FD93) & MASK))
-    base = mix(base ^ ((step * 0xA0761D6478BD642F) & MASK) ^ ((stream * 0xE7037ED1A0B428DB) & MASK))
+    base = counter_base(seed, episode, step, stream)
 
     def word(c):
-        return mix(base ^ (((lane + 1) * golden) & MASK) ^ ((c * int(_K_WORD)) & MASK))
+        return mix(base ^ (((lane + 1) * GOLDEN) & MASK) ^ ((c * int(_K_WORD)) & MASK))
 
     def uni(c):
         return (word(c) >> 11) * (1.0 / 2.0**53)
