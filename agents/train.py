@@ -25,6 +25,7 @@ model so far is saved as ``final_model.zip`` (sidecar ``"interrupted": true``), 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import dataclasses
 import inspect
@@ -32,10 +33,12 @@ import math
 import platform
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -218,6 +221,24 @@ class TrainingInterrupted(KeyboardInterrupt):
     def __init__(self, final: Path, timesteps: int) -> None:
         super().__init__(f"interrupted after {timesteps} timesteps; final model saved to {final}")
         self.final, self.timesteps = final, timesteps
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt while training (main thread only, where Python
+    delivers signals), so ``kill`` or a scheduler's stop saves the model as Ctrl-C does."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def save_model(model: Any, path: Path) -> None:
@@ -431,7 +452,9 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     start = time.perf_counter()
     interrupted = False
     try:
-        model.learn(budget, callback=callbacks, progress_bar=progress, tb_log_name=f"{cfg.algo}_{cfg.layer}")
+        with _sigterm_as_interrupt():  # a cluster scheduler's stop is a Ctrl-C too
+            model.learn(budget, callback=callbacks, progress_bar=progress,
+                        tb_log_name=f"{cfg.algo}_{cfg.layer}")
     except KeyboardInterrupt:
         interrupted = True  # keep what was learnt: saved below, then re-raised
     minutes = (time.perf_counter() - start) / 60

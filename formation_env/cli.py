@@ -8,7 +8,7 @@ Errors are reported here, once for every subcommand, as one line on stderr:
   :class:`~formation_env.errors.ConfigError` from a configuration the user gave). The
   subcommands check all of these before computing anything, so such an error writes nothing.
 * exit 1, a failure during the run (any other exception), with a hint to rerun with ``--debug``.
-* exit 130, interrupted (Ctrl-C).
+* exit 130, interrupted (Ctrl-C; SIGTERM during ``train`` too, which saves the model first).
 
 ``--debug`` (before or after the command) prints the traceback as well; ``--version``
 prints ``formation-env VERSION``.
@@ -181,6 +181,14 @@ def _usage() -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``formation-env [--debug] COMMAND ...``; returns the exit status."""
+    try:
+        return _run(argv)
+    except BrokenPipeError:  # `formation-env ... | head`: the reader left, nothing went wrong here
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 141  # 128 + SIGPIPE, what a shell reports for it
+
+
+def _run(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = False
     while argv and argv[0].startswith("-"):
@@ -220,6 +228,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         error, message, code = exc, "interrupted", 130
     except (UsageError, ConfigError) as exc:
         error, message, code = exc, _one_line(exc), 2
+    except BrokenPipeError:
+        raise  # main's: not a failure
     except Exception as exc:
         error, code = exc, 1
         message = (f"error: {type(exc).__name__}: {_one_line(exc)}"

@@ -318,6 +318,18 @@ def test_warmup_compiles_everything_and_says_where_the_cache_is(cli):
     assert_one_line_error(cli("warmup", "--fast"), "warmup", "unrecognized arguments: --fast")
 
 
+def test_a_reader_that_leaves_early_is_not_an_error():
+    """`formation-env --help | head -1` once head has gone: exit 141 (SIGPIPE), no traceback."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first write: every write fails with EPIPE
+    try:
+        proc = subprocess.run([str(_entry_point()), "--help"], stdout=write, stderr=subprocess.PIPE,
+                              text=True, timeout=60)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141 and proc.stderr == "", proc.stderr
+
+
 def test_unknown_or_missing_command_is_a_one_line_usage_error(cli):
     for argv in (["nope"], [], ["--debug"], ["--bogus", "train"]):
         result = cli(*argv)
@@ -631,7 +643,8 @@ def test_entry_point_reports_a_usage_error_in_one_line(tmp_path):
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT")
-def test_entry_point_sigint_during_training_exits_130_with_a_loadable_model(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_entry_point_sigint_during_training_exits_130_with_a_loadable_model(tmp_path, sig):
     from agents.evaluation import load_method
 
     (tmp_path / "tiny.json").write_text(json.dumps(TINY))
@@ -647,7 +660,7 @@ def test_entry_point_sigint_during_training_exits_130_with_a_loadable_model(tmp_
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)  # SIGTERM: what kill and cluster schedulers send
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
