@@ -58,17 +58,24 @@ def _child_env(**env: str | None) -> dict[str, str]:
     return out
 
 
-def _run(script: str, **env: str | None) -> tuple[dict, list[str]]:
-    """Run ``script`` in a fresh interpreter: (its last stdout line as JSON, cache-warning lines)."""
+def _run_child(script: str, **env: str | None) -> tuple[dict, list[str], list[str]]:
+    """Run ``script`` in a fresh interpreter: (its last stdout line as JSON, cache-warning
+    lines, the "compiling" notice lines)."""
     proc = subprocess.run([sys.executable, "-c", script], env=_child_env(**env), capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
     # The only stderr lines mentioning a cache must be our warning (numba's would, too); the
     # indented ones are the source lines the warnings module echoes under each warning.
-    warned = [line for line in proc.stderr.splitlines()
-              if "cache" in line.lower() and not line.startswith(("  ", COMPILING))]
-    _run.compiling = [line for line in proc.stderr.splitlines() if line.startswith(COMPILING)]
-    return json.loads(proc.stdout.strip().splitlines()[-1]), warned
+    warned = [line for line in lines if "cache" in line.lower() and not line.startswith(("  ", COMPILING))]
+    compiling = [line for line in lines if line.startswith(COMPILING)]
+    return json.loads(proc.stdout.strip().splitlines()[-1]), warned, compiling
+
+
+def _run(script: str, **env: str | None) -> tuple[dict, list[str]]:
+    """:func:`_run_child` without the notice lines."""
+    out, warned, _ = _run_child(script, **env)
+    return out, warned
 
 
 COMPILING = "formation_env: compiling the kernels"
@@ -108,14 +115,12 @@ def _where(places: dict[str, Path], where: str) -> dict[str, str]:
 def test_an_edit_of_an_inlined_callee_is_never_served_stale(places, where):
     env = _where(places, where)
     script = RUN_KERNEL.format(before_call="")
-    first, warned = _run(script, **env)
-    announced_first = _run.compiling
-    again, _ = _run(script, **env)
-    announced_again = _run.compiling
+    first, warned, announced_first = _run_child(script, **env)
+    again, _, announced_again = _run_child(script, **env)
     (places["src"] / "callee.py").write_text(CALLEE.format(2))
-    edited, _ = _run(script, **env)
+    edited, _, announced_edited = _run_child(script, **env)
     if where != "memory":  # a cold cache says, in one line, why the first call takes long
-        assert len(announced_first) == 1 and announced_again == [] and len(_run.compiling) == 1
+        assert len(announced_first) == 1 and announced_again == [] and len(announced_edited) == 1
 
     assert (first["value"], again["value"], edited["value"]) == (1, 1, 2)
     if where == "memory":
