@@ -41,7 +41,7 @@ from formation_env.rng import NOISE_METHODS, entropy_seed, formation_keys
 from formation_env.robots import RobotParams, preset_theta
 from formation_env.scenarios import Scenario, get_scenario
 from formation_env.simulator import BatchSimulator
-from formation_env.validation import as_finite_array, config_int, config_real
+from formation_env.validation import action_array, as_finite_array, config_int, config_real
 
 __all__ = ["ACTION_LAYERS", "DEFAULT_KAPPA", "FormationCore", "RewardWeights", "make_core"]
 
@@ -418,14 +418,7 @@ class FormationCore:
         until the next step."""
         if self._plans is None:
             raise ResetNeeded("step() before reset(); call reset() first")
-        try:
-            arr = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError(f"action must be a numeric array of shape ({self.n}, 3, 2), "
-                             f"got {type(action).__name__}") from None
-        if arr.shape != (self.n, 3, 2):
-            raise InputError(f"action must have shape ({self.n}, 3, 2) (formations, robots, "
-                             f"[u, w]), got {arr.shape}")
+        arr = action_array(action, (self.n, 3, 2), "action", "(formations, robots, [u, w])")
         # checked here, before the payload events and the kernel change anything
         if not np.isfinite(arr).all():
             raise InputError("action contains NaN or inf")

@@ -31,9 +31,10 @@ from gymnasium import spaces
 from formation_env import MAX_EPISODE_STEPS
 from formation_env._rendering import RenderMixin, check_render_mode
 from formation_env.core import OBS_CLIP, make_core
-from formation_env.errors import InputError, ResetNeeded
+from formation_env.errors import ResetNeeded
 from formation_env.rng import seed_key
 from formation_env.scenarios import get_scenario
+from formation_env.validation import action_array
 
 __all__ = ["FormationGymEnv"]
 
@@ -94,12 +95,7 @@ class FormationGymEnv(RenderMixin, gym.Env):
         if self._done:  # the same rule and message as the PettingZoo face
             raise ResetNeeded("step() before reset(); call reset() first" if not self.core.started
                               else "step() on a finished episode; call reset()")
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError(f"action must be numeric with shape (6,), got {type(action).__name__}") from None
-        if a.shape != (6,):
-            raise InputError(f"action must have shape (6,) = 3 robots x [u, w], got {a.shape}")
+        a = action_array(action, (6,), "action", "= 3 robots x [u, w]")
         obs, reward, term, trunc, info = self.core.step(a.reshape(1, 3, 2))
         te, tr = bool(term[0]), bool(trunc[0])
         self._done = te or tr

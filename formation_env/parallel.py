@@ -11,6 +11,7 @@ from pettingzoo import ParallelEnv
 from formation_env._rendering import RenderMixin, check_render_mode
 from formation_env.core import OBS_CLIP, make_core
 from formation_env.errors import InputError, ResetNeeded
+from formation_env.validation import action_array
 
 __all__ = ["AGENTS", "FormationParallelEnv", "env", "parallel_env"]
 
@@ -159,12 +160,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
             got = sorted(actions) if isinstance(actions, dict) else type(actions).__name__
             raise InputError(f"actions must be a dict with exactly the keys {self.possible_agents}, "
                              f"got {got}")
-        if not getattr(a0, "shape", None) == getattr(a1, "shape", None) == getattr(a2, "shape", None) == (2,):
-            for agent in self.possible_agents:  # the slow path: lists, or a bad shape
-                a = np.asarray(actions[agent], dtype=np.float64)
-                if a.shape != (2,):
-                    raise InputError(f"action of {agent} must have shape (2,), got {a.shape}")
-            a0, a1, a2 = (np.asarray(actions[a], dtype=np.float64) for a in self.possible_agents)
+        if not (type(a0) is type(a1) is type(a2) is np.ndarray and a0.shape == a1.shape == a2.shape == (2,)
+                and a0.dtype.kind == a1.dtype.kind == a2.dtype.kind == "f"):
+            # the slow path: lists, ints, a bad shape or a complex dtype
+            a0, a1, a2 = (action_array(actions[a], (2,), f"action of {a}") for a in self.possible_agents)
         self._action[0] = (a0, a1, a2)
         return self._action
 

@@ -124,6 +124,8 @@ class RobotParams:
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.limits, ActuatorLimits):
+            raise ConfigError(f"limits must be an ActuatorLimits, got {type(self.limits).__name__}")
         theta = as_finite_array(self.theta, "theta")
         if theta.shape == (6,):
             theta = np.tile(theta, (3, 1))

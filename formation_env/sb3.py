@@ -41,6 +41,7 @@ from formation_env.core import OBS_CLIP, FormationCore, make_core
 from formation_env.errors import ConfigError, InputError
 from formation_env.rng import seed_key
 from formation_env.scenarios import get_scenario
+from formation_env.validation import action_array
 
 __all__ = ["FormationVecEnv", "make_vec_env"]
 
@@ -93,14 +94,7 @@ class FormationVecEnv(VecEnv):
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise InputError(f"actions must be numeric with shape ({self.num_envs}, 2), "
-                             f"got {type(actions).__name__}") from None
-        if a.shape != (self.num_envs, 2):
-            raise InputError(f"actions must have shape ({self.num_envs}, 2) (one [u, w] per robot "
-                             f"slot), got {a.shape}")
+        a = action_array(actions, (self.num_envs, 2), "actions", "(one [u, w] per robot slot)")
         self._actions = a.reshape(self.core.n, 3, 2)  # NaN/inf are rejected by core.step
 
     def step_wait(self):

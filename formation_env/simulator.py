@@ -219,9 +219,13 @@ class BatchSimulator:
             if idx.shape != (self.num_formations,):
                 raise InputError(f"boolean indices must have shape ({self.num_formations},)")
             return np.flatnonzero(idx)
+        if idx.size and idx.dtype.kind not in "iu":  # 0.5 would silently become formation 0
+            raise InputError(f"indices must be integers or a boolean mask, got dtype {idx.dtype}")
         idx = idx.astype(np.int64).reshape(-1)
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_formations):
             raise InputError(f"indices must lie in [0, {self.num_formations}), got {idx}")
+        if np.unique(idx).size != idx.size:
+            raise InputError(f"indices must be distinct, got {idx}")
         return idx
 
     def reset(

@@ -10,12 +10,15 @@ import numpy as np
 
 from formation_env.errors import ConfigError, InputError
 
-__all__ = ["as_finite_array", "check_trailing_shape", "config_int", "config_real",
+__all__ = ["action_array", "as_finite_array", "check_trailing_shape", "config_int", "config_real",
            "require_positive_fields"]
 
 
 def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.ndarray:
-    """Convert ``value`` to a float array, raising InputError if it holds NaN or inf."""
+    """Convert ``value`` to a float array, raising InputError if it holds NaN or inf (or
+    complex numbers, whose imaginary part the conversion would drop with only a warning)."""
+    if np.iscomplexobj(value):
+        raise InputError(f"{name} must be real, got complex values")
     try:
         arr = np.array(value, dtype=dtype)
     except (TypeError, ValueError) as exc:
@@ -23,6 +26,22 @@ def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.nd
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))
         raise InputError(f"{name} contains NaN or inf (first at index {tuple(int(i) for i in bad[0])})")
+    return arr
+
+
+def action_array(value: object, shape: tuple[int, ...], name: str, what: str = "") -> np.ndarray:
+    """``value`` as a float64 array of ``shape``, or InputError naming ``name``: not numeric,
+    complex (the cast would drop the imaginary part with only a warning), or another shape
+    (``what`` says what the axes are). Finiteness is the caller's check (one per step)."""
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError("complex")
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a real numeric array of shape {shape}, "
+                         f"got {type(value).__name__}") from None
+    if arr.shape != shape:
+        raise InputError(f"{name} must have shape {shape}{' ' + what if what else ''}, got {arr.shape}")
     return arr
 
 

@@ -109,6 +109,10 @@ def test_a_rejected_reset_changes_nothing():
         core.reset(indices=[1, 7])
     with pytest.raises(InputError, match="options"):
         core.reset(options="test_payload")
+    with pytest.raises(InputError, match="distinct"):
+        core.reset(indices=[1, 1])
+    with pytest.raises(InputError, match="integers"):
+        core.reset(indices=[0.5])  # was formation 0
     assert_same_state(before, snapshot(core))
     assert core.scenario.name == "train"
 
@@ -339,7 +343,8 @@ def test_the_faces_agree_on_stepping_before_reset_and_after_the_end():
         formation_env.parallel_env(render_mode="rgb_array").render()
 
 
-@pytest.mark.parametrize("action", [None, "fast", [[0.0, 0.0]] * 2, np.zeros(5), {"u": 1}])
+@pytest.mark.parametrize("action", [None, "fast", [[0.0, 0.0]] * 2, np.zeros(5), {"u": 1},
+                                    np.zeros(6, complex)])
 def test_junk_actions_are_input_errors(action):
     g = gymnasium.make("formation_env/Formation-v0").unwrapped
     g.reset(seed=0)
@@ -362,3 +367,21 @@ def test_a_time_limit_shorter_than_the_episode_is_named():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="max_cycles=900"):
         env.reset(seed=0, options={"scenario": Scenario("long", duration=90.0)})
+
+
+def test_robot_params_check_their_limits_and_complex_input_is_refused():
+    with pytest.raises(ConfigError, match="ActuatorLimits"):
+        RobotParams(limits=3)
+    with pytest.raises(InputError, match="real"):
+        RobotParams(theta=np.ones(6) + 1j)
+    core = FormationCore(1)
+    core.reset(seed=0)
+    with pytest.raises(InputError, match="real"):
+        core.step(np.zeros((1, 3, 2), complex))
+    env = formation_env.parallel_env()
+    env.reset(seed=0)
+    before = snapshot(env.core)
+    with pytest.raises(InputError, match="real"):
+        env.step({a: np.zeros(2, complex) for a in env.agents})
+    assert_same_state(before, snapshot(env.core))
+    env.step({a: np.zeros(2, np.int64) for a in env.agents})  # ints are fine
