@@ -348,16 +348,8 @@ class FormationCore:
         """:meth:`reset` without copying the observations out (they are in ``_obs``).
 
         Every argument is checked before anything changes: a rejected reset changes nothing."""
-        scenario = None
-        if options is not None:
-            if not isinstance(options, Mapping):
-                raise InputError(f"options must be a dict or None, got {type(options).__name__}")
-            unknown = set(options) - {"scenario"}
-            if unknown:  # PettingZoo's own API test passes arbitrary options: warn, not raise
-                warnings.warn(f"ignoring unknown reset option(s) {sorted(unknown)}; known: ['scenario']",
-                              stacklevel=3)
-            if "scenario" in options:
-                scenario = get_scenario(options["scenario"])
+        scenario, unknown = parse_reset_options(options)
+        warn_unknown_options(unknown, stacklevel=4)
         first = self._plans is None
         if first and indices is not None:
             raise ResetNeeded("the first reset must reset every formation (indices=None)")
@@ -499,6 +491,24 @@ class FormationCore:
                 "ITAE_P": st[:, 2].copy(), "ITAE_S": st[:, 3].copy(),
                 "RMSE_P": np.sqrt(st[:, 4] / duration), "RMSE_S": np.sqrt(st[:, 5] / duration),
                 "effort": st[:, 6].copy()}
+
+
+def parse_reset_options(options: object) -> tuple[Scenario | None, set[str]]:
+    """(the scenario named by ``options["scenario"]`` or None, the unknown keys) of reset
+    options: a dict or None (InputError otherwise); an unknown scenario is a ConfigError."""
+    if options is None:
+        return None, set()
+    if not isinstance(options, Mapping):
+        raise InputError(f"options must be a dict or None, got {type(options).__name__}")
+    scenario = get_scenario(options["scenario"]) if "scenario" in options else None
+    return scenario, set(options) - {"scenario"}
+
+
+def warn_unknown_options(unknown: set[str], stacklevel: int) -> None:
+    """Warn, not raise: PettingZoo's own API test passes arbitrary reset options."""
+    if unknown:
+        warnings.warn(f"ignoring unknown reset option(s) {sorted(unknown)}; known: ['scenario']",
+                      stacklevel=stacklevel)
 
 
 def make_core(num_formations: int, owner: str, **kwargs: Any) -> FormationCore:

@@ -29,7 +29,6 @@ This module imports SB3; the rest of formation_env does not.
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -37,10 +36,9 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from formation_env.core import OBS_CLIP, FormationCore, make_core
+from formation_env.core import OBS_CLIP, FormationCore, make_core, parse_reset_options, warn_unknown_options
 from formation_env.errors import ConfigError, InputError
 from formation_env.rng import seed_key
-from formation_env.scenarios import get_scenario
 from formation_env.validation import action_array
 
 __all__ = ["FormationVecEnv", "make_vec_env"]
@@ -149,21 +147,15 @@ class FormationVecEnv(VecEnv):
             raise InputError(f"options must be a dict, a list of dicts or None, "
                              f"got {type(options).__name__}") from None
         scenarios, unknown = [], set()
-        for entry in entries:
-            if entry is None:
-                continue
-            if not isinstance(entry, Mapping):
-                raise InputError(f"options must be a dict, a list of dicts or None, got an entry "
-                                 f"{type(entry).__name__}")
-            unknown |= set(entry) - {"scenario"}
-            if "scenario" in entry:
-                scenarios.append(get_scenario(entry["scenario"]))  # ConfigError now, not later
+        for entry in entries:  # ConfigError for an unknown scenario now, not at a reset
+            scenario, extra = parse_reset_options(entry)
+            unknown |= extra
+            if scenario is not None:
+                scenarios.append(scenario)
         if any(sc != scenarios[0] for sc in scenarios[1:]):
             raise ConfigError(f"set_options: one scenario for all slots (they share one core), got "
                               f"{sorted({sc.name for sc in scenarios})}")
-        if unknown:
-            warnings.warn(f"ignoring unknown reset option(s) {sorted(unknown)}; known: ['scenario']",
-                          stacklevel=2)
+        warn_unknown_options(unknown, stacklevel=3)
         if scenarios:
             self.core.set_scenario(scenarios[0])
         super().set_options(None)  # nothing left for the next reset(): the core has it

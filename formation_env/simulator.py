@@ -363,14 +363,14 @@ class BatchSimulator:
             vel = vel + noise[..., 3:]
         return pose, vel
 
-    def measurement_noise(self, ahead: int = 0) -> np.ndarray | None:
-        """(N, 3, 5) sensor noise [x, y, psi, u, w] of the step ``ahead`` steps from now
-        (each formation's (seed, episode, step + ahead)), or None without noise; normals by
-        :attr:`noise_method`. The env step draws the same numbers inside its kernel."""
+    def measurement_noise(self) -> np.ndarray | None:
+        """(N, 3, 5) sensor noise [x, y, psi, u, w] of the current step (each formation's
+        (seed, episode, step)), or None without noise; normals by :attr:`noise_method`. The
+        env step draws the same numbers inside its kernel."""
         r = self.randomization
         if not r.has_noise:
             return None
         ep = self._ep
-        z = rng.sensor_normal(ep.seed, ep.episode, ep.step + ahead, 15, self.noise_method)
+        z = rng.sensor_normal(ep.seed, ep.episode, ep.step, 15, self.noise_method)
         z = z.reshape(-1, 3, 5)
         return z * np.array([*r.pose_noise, *r.vel_noise])
