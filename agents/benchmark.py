@@ -45,9 +45,9 @@ from agents.evaluation import (
     paired_differences,
     rollout,
 )
+from agents.models import SB3_ALGOS
 from agents.plots import benchmark_figures, episode_figures
 from agents.stats import mean_ci95, worst_fraction_mean
-from agents.train import SB3_ALGOS
 from formation_env.cli import (
     MAX_COUNT,
     UsageError,
@@ -57,9 +57,9 @@ from formation_env.cli import (
     command_parser,
     positive_number,
 )
+from formation_env.envs.scenarios import SCENARIOS as ALL_SCENARIOS
+from formation_env.envs.scenarios import get_scenario
 from formation_env.files import atomic_write_text, strict_json
-from formation_env.scenarios import SCENARIOS as ALL_SCENARIOS
-from formation_env.scenarios import get_scenario
 from formation_env.validation import config_int
 
 __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies", "run_benchmark", "summarise"]
@@ -173,7 +173,8 @@ def _add_outputs(p: argparse.ArgumentParser, out: str) -> None:
 def _add_policy_flags(p: argparse.ArgumentParser, which: str) -> None:
     """--algo, --layer, --residual-base, --residual-scale: how to run ``which`` without a
     sidecar (a sidecar's values win; the flags may not contradict them)."""
-    from formation_env.core import ACTION_LAYERS, RESIDUAL_BASES
+    from formation_env.compensation import COMPENSATORS
+    from formation_env.envs.action_layers import ACTION_LAYERS
 
     g = p.add_argument_group(f"how to run {which} without a sidecar (the zip's path with .json, "
                              "docs/sidecar.md); with one, they may only agree with it")
@@ -181,7 +182,7 @@ def _add_policy_flags(p: argparse.ArgumentParser, which: str) -> None:
                    help="its SB3 algorithm (default: read from the zip's saved data, if it tells)")
     g.add_argument("--layer", choices=ACTION_LAYERS, default=argparse.SUPPRESS,
                    help="the action layer it acts in (default: none; required)")
-    g.add_argument("--residual-base", choices=RESIDUAL_BASES, default=argparse.SUPPRESS,
+    g.add_argument("--residual-base", choices=COMPENSATORS, default=argparse.SUPPRESS,
                    help="--layer residual: the compensator under it (default: adaptive)")
     g.add_argument("--residual-scale", type=positive_number, nargs=2, metavar=("U", "W"),
                    default=argparse.SUPPRESS,

@@ -24,17 +24,19 @@ from typing import Any
 
 import numpy as np
 
+from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
 from agents.stats import mean_ci95
-from agents.train import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
 from formation_env.cli import UsageError, read_json_object
-from formation_env.core import ACTION_LAYERS
+from formation_env.compensation import COMPENSATORS
+from formation_env.envs.action_layers import ACTION_LAYERS
+from formation_env.envs.sb3 import make_vec_env
 from formation_env.errors import FormationEnvError
-from formation_env.sb3 import make_vec_env
 
 __all__ = ["BASELINES", "PAIRED_METRICS", "TEST_SEED0", "Method", "PolicySpec", "flag", "load_method",
            "paired_differences", "read_sidecar", "rollout", "zip_algorithms"]
 
-BASELINES = ("none", "fixed", "adaptive")
+#: the baselines: the paper's compensators by name (the registry's names)
+BASELINES = COMPENSATORS.names
 TEST_SEED0 = 1_000_000  # test seeds: training uses 0.., validation 500,000..
 METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S", "RMSE_P", "RMSE_S", "effort")
 PAIRED_METRICS = ("IAE_P", "IAE_S")

@@ -5,7 +5,7 @@
                         [--residual-base B] [--residual-scale U W] [--overwrite] [--progress]
 
 The policy is shared by the three robots (each robot one VecEnv slot, see
-formation_env.sb3). It trains on the ``train`` scenario (random trajectories and shapes,
+formation_env.envs.sb3). It trains on the ``train`` scenario (random trajectories and shapes,
 theta +-40 %, payloads, noise; ``--scenario`` for another) and is validated on fixed
 episodes of the same scenario with seeds of its own (from 500,000): at step 0 (the
 untrained policy), every ``--eval-every`` robot-slot steps and on the final model, each
@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
 from formation_env.cli import (
     MAX_COUNT,
     UsageError,
@@ -61,32 +62,12 @@ __all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", 
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
 LAYERS = ("compensation", "residual")
-#: SB3 algorithms whose policies act in a Box (the env's actions): ``train`` runs those of
-#: ALGO_DEFAULTS, ``evaluate`` and ``benchmark`` load any of them.
-SB3_ALGOS = ("ppo", "sac", "a2c", "td3", "ddpg")
-#: The sidecar's "format" (docs/sidecar.md); sidecars without one are format 1.
-SIDECAR_FORMAT = 2
 #: TrainConfig's integer fields and their minimum (checkpoints 0: none).
 _COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
            "checkpoints": 0, "torch_threads": 1}
 #: SB3 arguments train() sets itself (from the config's own fields, or fixed).
 _SET_BY_TRAIN = frozenset({"policy", "env", "seed", "device", "verbose", "tensorboard_log",
                            "_init_setup_model"})
-
-
-def check_choice(name: str, value: object, known: Collection[str]) -> str:
-    """``value`` if it is one of ``known``, else ConfigError naming ``name``."""
-    if not isinstance(value, str) or value not in known:
-        raise ConfigError(f"unknown {name} {value!r}; known: {', '.join(known)}")
-    return value
-
-
-def algo_class(algo: str) -> type:
-    """The SB3 class of ``algo`` (one of SB3_ALGOS), or ConfigError."""
-    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
-
-    classes = {"ppo": PPO, "sac": SAC, "a2c": A2C, "td3": TD3, "ddpg": DDPG}
-    return classes[check_choice("algo", algo, SB3_ALGOS)]
 
 
 def _check_keywords(label: str, given: dict[str, Any], func: Callable, owner: str,
@@ -128,7 +109,7 @@ class TrainConfig:
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def env_kwargs(self) -> dict[str, Any]:
-        from formation_env.core import RewardWeights
+        from formation_env.envs.core import RewardWeights
 
         kw: dict[str, Any] = {"scenario": self.scenario, "action_layer": self.layer,
                               "reward": RewardWeights(**self.reward)}
@@ -139,11 +120,12 @@ class TrainConfig:
     def validated(self) -> TrainConfig:
         """This config with its counts as ints, or ConfigError naming the first field of a
         wrong type or out of range (unknown reward keys and SB3 arguments included)."""
-        from formation_env.core import RESIDUAL_BASES, RewardWeights
-        from formation_env.scenarios import SCENARIOS
+        from formation_env.compensation import COMPENSATORS
+        from formation_env.envs.core import RewardWeights
+        from formation_env.envs.scenarios import SCENARIOS
 
         for name, known in (("algo", ALGO_DEFAULTS), ("layer", LAYERS), ("scenario", SCENARIOS),
-                            ("residual_base", RESIDUAL_BASES)):
+                            ("residual_base", COMPENSATORS)):
             check_choice(name, getattr(self, name), known)
         counts = {name: config_int(getattr(self, name), name, low=low) for name, low in _COUNTS.items()}
         if counts["seed"] >= 2**32:  # SB3 seeds numpy's global generator with it
@@ -420,7 +402,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     """
     import torch
 
-    from formation_env.sb3 import make_vec_env
+    from formation_env.envs.sb3 import make_vec_env
 
     log = log or (lambda line: None)
     cfg = cfg.validated()
@@ -485,8 +467,8 @@ _FLAGS = ("algo", "layer", "timesteps", "num_envs", "seed", "eval_every", "scena
 
 
 def main(argv: list[str] | None = None) -> int:
-    from formation_env.core import RESIDUAL_BASES
-    from formation_env.scenarios import SCENARIOS
+    from formation_env.compensation import COMPENSATORS
+    from formation_env.envs.scenarios import SCENARIOS
 
     argv = sys.argv[1:] if argv is None else list(argv)
     d = TrainConfig()
@@ -508,7 +490,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", choices=list(SCENARIOS), default=argparse.SUPPRESS,
                    help="training and validation scenario (the test_* ones are the benchmark's held-out "
                    "scenarios) " + from_config.format(d.scenario))
-    p.add_argument("--residual-base", choices=RESIDUAL_BASES, default=argparse.SUPPRESS,
+    p.add_argument("--residual-base", choices=COMPENSATORS, default=argparse.SUPPRESS,
                    help="--layer residual: the compensator under it " + from_config.format(d.residual_base))
     p.add_argument("--residual-scale", type=positive_number, nargs=2, metavar=("U", "W"),
                    default=argparse.SUPPRESS,

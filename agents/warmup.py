@@ -12,7 +12,7 @@ __all__ = ["compile_all", "main"]
 def compile_all() -> float:
     """Compile formation_env's kernels and the baselines' numpy-API ones; the seconds it took."""
     from baselines.reproduce import run_paper
-    from formation_env.warmup import warmup
+    from formation_env.envs.warmup import warmup
 
     start = time.perf_counter()
     warmup()

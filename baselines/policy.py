@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.multilayer import MultiLayerController
 from baselines.paper_config import PaperSettings
-from baselines.reproduce import make_compensator
+from baselines.reproduce import paper_compensator
+from formation_env.control.multilayer import MultiLayerController
 
 __all__ = ["BaselinePolicy"]
 
@@ -22,7 +22,7 @@ class BaselinePolicy:
     """Multi-layer controller (none / fixed / adaptive compensation) for an env's core.
 
     Args:
-        core: the env's :class:`formation_env.core.FormationCore` (``env.core`` or
+        core: the env's :class:`formation_env.envs.core.FormationCore` (``env.core`` or
             ``env.unwrapped.core``); its plan and robots are used.
         method: "none", "fixed" or "adaptive" (estimates: ``settings.estimate_error``).
         settings: gains and estimate error (default: the reproduction's).
@@ -32,7 +32,7 @@ class BaselinePolicy:
         s = settings or PaperSettings()
         self.core = core
         self.controller = MultiLayerController.for_robot(
-            core._plan_at, s.kappa, make_compensator(method, s, core.robot.theta), core.robot, core.dt,
+            core._plan_at, s.kappa, paper_compensator(method, s, core.robot.theta), core.robot, core.dt,
             s.clip_vd_dot)
         self.method = method
 

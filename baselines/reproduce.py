@@ -15,20 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.compensation import CompensatorGains
-from baselines.compensation import make_compensator as compensator_by_name
 from baselines.metrics import performance_indexes
-from baselines.multilayer import MultiLayerController
 from baselines.paper_config import PAPER_TABLE_I, PaperSettings
 from formation_env import geometry
+from formation_env.compensation import COMPENSATORS, Compensator, CompensatorGains, make_compensator
+from formation_env.control.multilayer import MultiLayerController
 from formation_env.files import atomic_write_text, strict_json
 from formation_env.planning import paper_plan
-from formation_env.robots import ActuatorLimits, RobotParams
-from formation_env.simulator import BatchSimulator
+from formation_env.robot.params import ActuatorLimits, RobotParams
+from formation_env.sim.simulator import BatchSimulator
 
-__all__ = ["METHODS", "Run", "initial_pose", "make_compensator", "run_paper", "simulate", "table"]
+__all__ = ["METHODS", "Run", "initial_pose", "paper_compensator", "run_paper", "simulate", "table"]
 
-METHODS = ("none", "fixed", "adaptive")
+#: the paper's three simulations, one per compensation layer (the registry's names, its order)
+METHODS = COMPENSATORS.names
 
 
 @dataclass
@@ -61,11 +61,12 @@ def initial_pose(s: PaperSettings) -> np.ndarray:
     return np.column_stack([x0, np.zeros(3)])  # heading 0: along the path's initial +x
 
 
-def make_compensator(method: str, s: PaperSettings, theta: np.ndarray):
-    """The compensation layer of one of the paper's simulations (estimates (1 + e) theta)."""
-    return compensator_by_name(method, (1.0 + s.estimate_error) * theta,
-                               CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w),
-                               gamma=s.gamma, Gamma=tuple(s.Gamma))
+def paper_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compensator:
+    """The compensation layer ``method`` with the paper's settings ``s``: estimates
+    (1 + estimate_error) theta, its T(v_err) gains and (adaptive) its gamma, Gamma."""
+    options = {"gamma": s.gamma, "Gamma": tuple(s.Gamma)} if method == "adaptive" else {}
+    return make_compensator(method, (1.0 + s.estimate_error) * theta,
+                            CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w), **options)
 
 
 def simulate(method: str, s: PaperSettings) -> Run:
@@ -74,7 +75,7 @@ def simulate(method: str, s: PaperSettings) -> Run:
     sim = BatchSimulator(1, robot, dt=s.dt, substeps=s.substeps)
     sim.reset(initial_pose(s), seed=0)
     ctrl = MultiLayerController.for_robot(paper_plan(1, s.shape_transition), s.kappa,
-                                          make_compensator(method, s, robot.theta), robot, s.dt,
+                                          paper_compensator(method, s, robot.theta), robot, s.dt,
                                           s.clip_vd_dot)
     ctrl.reset(1)
     steps = int(round(s.duration / s.dt))

@@ -7,13 +7,13 @@
 * single env: ``formation_env.parallel_env`` steps/s (one step = all 3 agents act once,
   dict API included, auto-reset on episode end) against mpe2 ``simple_spread_v3``
   (3 agents, the same loop); random actions drawn up front for both;
-* batched: ``formation_env.sb3.make_vec_env(N)`` env-steps/s (one env-step = one formation
+* batched: ``formation_env.envs.sb3.make_vec_env(N)`` env-steps/s (one env-step = one formation
   of 3 robots advances Ts; the VecEnv does 3 N robot slots) against VMAS ``navigation``
   (3 agents, CPU, 1 torch thread, same N; ours is single-threaded too), random actions
   drawn up front for both. Peers: ``pip install -e ".[bench]"`` (mpe2, vmas).
 
 ``--scenario`` (repeatable) picks the scenarios (default: ``paper``); ``--all-scenarios``
-runs paper, train and every test_* scenario of :data:`formation_env.scenarios.SCENARIOS`.
+runs paper, train and every test_* scenario of :data:`formation_env.envs.scenarios.SCENARIOS`.
 ``--num-threads T`` runs the batched env with ``num_threads=T`` (its step kernel over T
 formation ranges at once; default 1; VMAS keeps its one torch thread, so quote such a
 ratio as "T threads vs 1").
@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sim_throughput import _median_rate  # noqa: E402
 
 import formation_env  # noqa: E402
-from formation_env.sb3 import make_vec_env  # noqa: E402
-from formation_env.scenarios import SCENARIOS  # noqa: E402
+from formation_env.envs.sb3 import make_vec_env  # noqa: E402
+from formation_env.envs.scenarios import SCENARIOS  # noqa: E402
 
 _POOL = 64  # random action sets sampled up front and cycled through, as for the peers
 LAYERS = ("velocity", "compensation", "residual")

@@ -2,7 +2,7 @@
 
     python examples/byop_train.py [--timesteps 200000] [--seed 0] [--out model.zip]
 
-Trains PPO on the native VecEnv (``formation_env.sb3.make_vec_env``: 8 formations, one
+Trains PPO on the native VecEnv (``formation_env.envs.sb3.make_vec_env``: 8 formations, one
 slot per robot, one policy shared by the three robots) on the ``train`` scenario, acting
 through the ``residual`` layer (a correction on top of adaptive compensation), and saves
 the model as an ordinary SB3 zip, with no sidecar. Then (README, "Bring your own policy"):
@@ -17,7 +17,7 @@ import argparse
 
 from stable_baselines3 import PPO
 
-from formation_env.sb3 import make_vec_env
+from formation_env.envs.sb3 import make_vec_env
 
 
 def main() -> None:

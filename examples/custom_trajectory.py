@@ -21,9 +21,9 @@ import numpy as np
 
 import formation_env
 from baselines.policy import BaselinePolicy
+from formation_env.envs.scenarios import Scenario
 from formation_env.planning import waypoint_trajectory
-from formation_env.scenarios import Scenario
-from formation_env.simulator import Randomization
+from formation_env.sim.simulator import Randomization
 
 PERIOD = 60.0  # [s]
 

@@ -2,7 +2,7 @@
 dynamic compensation) as batched simulators and RL environments.
 
 Importing this package is light: numpy and gymnasium (to register the Gymnasium ids of
-:data:`GYM_IDS`, listed in :mod:`formation_env.gym_env`); no torch, SB3, PettingZoo or numba
+:data:`GYM_IDS`, listed in :mod:`formation_env.envs.gym_env`); no torch, SB3, PettingZoo or numba
 until used.
 """
 
@@ -10,30 +10,32 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-from formation_env import geometry
+from formation_env import _aliases, geometry
 from formation_env.errors import ConfigError, DegenerateFormationError, FormationEnvError, InputError
-from formation_env.robots import PRESETS, ActuatorLimits, RobotParams, preset_theta
-from formation_env.simulator import BatchSimulator, Randomization
+from formation_env.robot.params import PRESETS, ActuatorLimits, RobotParams, preset_theta
+from formation_env.sim.simulator import BatchSimulator, Randomization
 
 __version__ = "0.1.0"
 
+_aliases.install(_aliases.MOVED)  # the flat layout's module paths (formation_env.sb3, ...)
+
 
 def parallel_env(**kwargs):
-    """PettingZoo ParallelEnv of the formation task (see formation_env.parallel)."""
-    from formation_env.parallel import parallel_env as make
+    """PettingZoo ParallelEnv of the formation task (see formation_env.envs.parallel)."""
+    from formation_env.envs.parallel import parallel_env as make
 
     return make(**kwargs)
 
 
 def env(**kwargs):
     """PettingZoo AEC view of :func:`parallel_env`."""
-    from formation_env.parallel import env as make
+    from formation_env.envs.parallel import env as make
 
     return make(**kwargs)
 
 
 #: The registered Gymnasium ids and their FormationGymEnv arguments (what each is for:
-#: :mod:`formation_env.gym_env`). ``gymnasium.make(id, **overrides)`` takes any of its other
+#: :mod:`formation_env.envs.gym_env`). ``gymnasium.make(id, **overrides)`` takes any of its other
 #: arguments too.
 GYM_IDS: MappingProxyType[str, dict[str, str]] = MappingProxyType({
     "formation_env/Formation-v0": {},  # the paper's Section V task, velocity layer
@@ -52,7 +54,7 @@ def _register() -> None:
 
     for env_id, kwargs in GYM_IDS.items():
         if env_id not in registry:
-            register(id=env_id, entry_point="formation_env.gym_env:FormationGymEnv",
+            register(id=env_id, entry_point="formation_env.envs.gym_env:FormationGymEnv",
                      max_episode_steps=MAX_EPISODE_STEPS, kwargs=dict(kwargs))
 
 

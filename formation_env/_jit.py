@@ -45,19 +45,11 @@ import numba
 from numba.core import caching, registry
 
 _ROOT = Path(__file__).resolve().parent
-#: Every file whose code or constants end up in a compiled kernel.
-KERNEL_SOURCES = (
-    _ROOT / "_jit.py",
-    _ROOT / "_kernels.py",
-    _ROOT / "_geometry_kernel.py",
-    _ROOT / "_planning_kernel.py",
-    _ROOT / "_rng_kernel.py",
-    _ROOT / "_step_kernel.py",
-    _ROOT / "geometry.py",  # MIN_DISTANCE, MIN_SIN_BETA
-    _ROOT / "planning.py",  # MIN_PATH_SPEED
-    _ROOT / "rng.py",  # the stream numbers
-    _ROOT.parent / "baselines" / "_kernels.py",
-)
+#: Every file whose code or constants end up in a compiled kernel: each layer's
+#: ``kernels.py`` and the ``constants.py`` it shares with its numpy side (kernels import
+#: nothing else of the project but this module and each other; the architecture test checks).
+KERNEL_SOURCES = (_ROOT / "_jit.py", *sorted(_ROOT.glob("*/kernels.py")),
+                  *sorted(_ROOT.glob("*/constants.py")))
 
 
 class KernelCacheWarning(UserWarning):

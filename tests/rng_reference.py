@@ -1,4 +1,4 @@
-"""The counter hash of formation_env.rng in plain Python integers: an independent reference
+"""The counter hash of formation_env.sim.rng in plain Python integers: an independent reference
 for the compiled RNG (uniforms in test_kernels.py, the ziggurat in test_throughput_paths.py)."""
 
 MASK = (1 << 64) - 1

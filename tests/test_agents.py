@@ -119,7 +119,7 @@ def test_rollout_return_is_sb3s_mean_slot_return():
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from agents.train import VALIDATION_SEED
-    from formation_env.sb3 import make_vec_env
+    from formation_env.envs.sb3 import make_vec_env
 
     method = load_method(str(LEARNED["learned_residual"]))
     runs = rollout(method, "train", num_seeds=2, seed0=VALIDATION_SEED)

@@ -7,18 +7,18 @@ import sys
 import numpy as np
 import pytest
 
-from baselines.compensation import (
+from baselines.metrics import performance_indexes
+from formation_env import BatchSimulator, ConfigError, InputError, RobotParams, geometry
+from formation_env.compensation.compensators import (
     AdaptiveCompensation,
     CompensatorGains,
     FixedCompensation,
     NoCompensation,
     regressor,
 )
-from baselines.control_layer import FormationController, formation_error, robot_velocities
-from baselines.metrics import performance_indexes
-from baselines.multilayer import VelocityDifferentiator
-from formation_env import BatchSimulator, ConfigError, InputError, RobotParams, geometry
-from formation_env.robots import ActuatorLimits, preset_theta
+from formation_env.control.law import FormationController, formation_error, robot_velocities
+from formation_env.control.multilayer import VelocityDifferentiator
+from formation_env.robot.params import ActuatorLimits, preset_theta
 
 THETA = preset_theta("pioneer3dx_laser")
 
@@ -212,7 +212,7 @@ def test_import_formation_env_pulls_neither_torch_nor_baselines():
 
 
 def test_cli_lists_commands_and_rejects_unknown_ones(capsys):
-    from formation_env.cli import main
+    from agents.cli import main
 
     assert main(["--help"]) == 0
     out = capsys.readouterr().out

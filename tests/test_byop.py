@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from test_cli import assert_one_line_error, cli, nothing_runs, snapshot, strict_load  # noqa: F401 (fixtures)
 
+from agents.cli import main
 from agents.evaluation import PolicySpec, load_method, rollout, zip_algorithms
 from agents.stats import mean_ci95
-from formation_env.cli import main
-from formation_env.sb3 import make_vec_env
+from formation_env.envs.sb3 import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## Bring your own policy"

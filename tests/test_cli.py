@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from agents.benchmark import LEARNED
-from formation_env.cli import main
+from agents.cli import main
 from formation_env.files import atomic_path, atomic_write_json, atomic_write_text, finite_or_none
 
 TINY = {"eval_every": 1536, "eval_episodes": 1, "checkpoints": 1,
@@ -84,7 +84,7 @@ def nothing_runs(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("computation started before the usage error")
 
-    monkeypatch.setattr("formation_env.sb3.make_vec_env", refuse)
+    monkeypatch.setattr("formation_env.envs.sb3.make_vec_env", refuse)
     monkeypatch.setattr("agents.benchmark.rollout", refuse)
     monkeypatch.setattr("baselines.reproduce.run_paper", refuse)
 
@@ -602,7 +602,7 @@ def test_without_a_finite_validation_return_the_best_model_is_the_final_one(cli,
 
 def test_ctrl_c_during_training_saves_the_final_model_and_exits_130(cli, tmp_path, tiny_config, monkeypatch):
     from agents.evaluation import load_method
-    from formation_env.sb3 import FormationVecEnv
+    from formation_env.envs.sb3 import FormationVecEnv
 
     step_wait, calls = FormationVecEnv.step_wait, [0]
 

@@ -15,10 +15,10 @@ import formation_env
 from baselines.policy import BaselinePolicy
 from formation_env import geometry as g
 from formation_env import planning as P
+from formation_env.envs.sb3 import make_vec_env
+from formation_env.envs.scenarios import SCENARIOS, Scenario
 from formation_env.errors import ConfigError
-from formation_env.sb3 import make_vec_env
-from formation_env.scenarios import SCENARIOS, Scenario
-from formation_env.simulator import Randomization
+from formation_env.sim.simulator import Randomization
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.1

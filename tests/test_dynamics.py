@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from formation_env import ConfigError, InputError
-from formation_env.dynamics import coefficients, rk4_step
-from formation_env.robots import PRESETS, ActuatorLimits, RobotParams, preset_theta
-from formation_env.simulator import BatchSimulator
+from formation_env.robot.dynamics import coefficients, rk4_step
+from formation_env.robot.params import PRESETS, ActuatorLimits, RobotParams, preset_theta
+from formation_env.sim.simulator import BatchSimulator
 
 NO_LIMITS = ActuatorLimits.none()
 

@@ -27,8 +27,8 @@ from stable_baselines3.common.vec_env import VecMonitor
 
 import formation_env
 from formation_env import ConfigError, InputError
-from formation_env.gym_env import FormationGymEnv
-from formation_env.sb3 import make_vec_env
+from formation_env.envs.gym_env import FormationGymEnv
+from formation_env.envs.sb3 import make_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
 ZOO_FILE = ROOT / "agents" / "zoo" / "formation.yml"
@@ -40,7 +40,7 @@ def test_import_registers_every_id_without_heavy_imports():
     code = ("import sys, formation_env, gymnasium as gym; "
             "print([gym.spec(i).max_episode_steps for i in formation_env.GYM_IDS]); "
             "print(sorted(m for m in ('torch', 'stable_baselines3', 'pettingzoo', 'numba', 'matplotlib', "
-            "'formation_env.gym_env', 'formation_env.core') if m in sys.modules))")
+            "'formation_env.envs.gym_env', 'formation_env.envs.core') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     steps, heavy = out.stdout.strip().splitlines()
     assert steps == "[600, 600, 600, 600]" and heavy == "[]"

@@ -14,7 +14,7 @@ import formation_env
 from baselines.policy import BaselinePolicy
 from baselines.reproduce import run_paper
 from formation_env import ConfigError, InputError
-from formation_env.sb3 import make_vec_env
+from formation_env.envs.sb3 import make_vec_env
 
 LAYERS = ("velocity", "compensation", "residual")
 SCENARIOS = ("paper", "train", "test_payload")
@@ -201,7 +201,7 @@ def test_bad_input_raises_clear_errors():
 
 
 def test_reward_is_the_negative_iae_when_only_formation_terms_count():
-    from formation_env.core import RewardWeights
+    from formation_env.envs.core import RewardWeights
 
     weights = RewardWeights(velocity=0.0, effort=0.0)
     env = formation_env.parallel_env(action_layer="residual", reward=weights)

@@ -205,7 +205,7 @@ def test_the_temp_fallback_is_used_only_if_private(tmp_path, monkeypatch):
 
 
 def test_every_module_with_kernels_is_part_of_the_cache_key():
-    users = {p.resolve() for pkg in ("formation_env", "baselines") for p in (ROOT / pkg).glob("*.py")
+    users = {p.resolve() for pkg in ("formation_env", "baselines") for p in (ROOT / pkg).rglob("*.py")
              if "from formation_env._jit import" in p.read_text()}
     assert users and users <= {Path(p).resolve() for p in _jit.KERNEL_SOURCES}
 

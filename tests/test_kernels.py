@@ -3,11 +3,11 @@
 import numpy as np
 from rng_reference import GOLDEN, MASK, counter_base, mix
 
-from formation_env import rng
+from formation_env.sim import rng
 
 
 def _splitmix_reference(seed, episode, step, stream, lane):
-    """The uniform of formation_env.rng in plain Python integers (independent of numba/numpy)."""
+    """The uniform of formation_env.sim.rng in plain Python integers (independent of numba/numpy)."""
     base = counter_base(seed, episode, step, stream)
     return (mix(base ^ (((lane + 1) * GOLDEN) & MASK)) >> 11) / 2.0**53
 
@@ -40,7 +40,7 @@ def test_the_ziggurat_tables_are_layers_of_equal_area():
     part of a layer under the curve for sure."""
     import math
 
-    from formation_env._rng_kernel import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
+    from formation_env.sim.kernels import _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
 
     v, x = 4.92867323399e-3, _ZIG_W * 2.0**52
     areas = x[1:] * (_ZIG_F[:-1] - _ZIG_F[1:])

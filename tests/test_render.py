@@ -13,8 +13,14 @@ import pytest
 
 import formation_env
 from formation_env import geometry
+from formation_env.envs.render import (
+    CENTROID_COLOUR,
+    DESIRED_FILL,
+    PATH_COLOUR,
+    ROBOT_COLOURS,
+    FormationRenderer,
+)
 from formation_env.errors import ConfigError, InputError
-from formation_env.render import CENTROID_COLOUR, DESIRED_FILL, PATH_COLOUR, ROBOT_COLOURS, FormationRenderer
 
 #: Desired triangle R1 R2 R3 (counter-clockwise), centroid (10, -3) [m].
 DESIRED = np.array([10.0, -2.0, 9.2, -3.5, 10.8, -3.5])
@@ -473,7 +479,7 @@ def test_show_is_a_no_op_under_agg():
         import numpy as np
         import matplotlib
         import matplotlib.pyplot as plt
-        from formation_env.render import FormationRenderer
+        from formation_env.envs.render import FormationRenderer
         assert matplotlib.get_backend().lower() == "agg", matplotlib.get_backend()
         r = FormationRenderer(width=200, height=160)
         pose = np.array([[0.0, 1.0, 0.0], [-1.0, -1.0, 1.0], [1.0, -1.0, 2.0]])
@@ -493,7 +499,7 @@ def test_show_window_path_reuses_and_recreates_its_figure():
     res = run_python("""
         import numpy as np
         import matplotlib.pyplot as plt
-        import formation_env.render as render
+        import formation_env.envs.render as render
         render._NON_INTERACTIVE = frozenset()
         r = render.FormationRenderer(width=200, height=160)
         pose = np.array([[0.0, 1.0, 0.0], [-1.0, -1.0, 1.0], [1.0, -1.0, 2.0]])
@@ -530,8 +536,8 @@ def test_import_does_not_import_matplotlib():
     res = run_python("""
         import sys
         import formation_env
-        import formation_env.render
-        from formation_env.render import FormationRenderer
+        import formation_env.envs.render
+        from formation_env.envs.render import FormationRenderer
         FormationRenderer()  # constructing is lazy too
         formation_env.parallel_env(render_mode="rgb_array").set_render_options(view="path", size=(64, 48))
         loaded = sorted(m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib."))

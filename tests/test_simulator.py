@@ -5,7 +5,7 @@ import pytest
 
 from formation_env import BatchSimulator, InputError, Randomization, RobotParams
 from formation_env.errors import ConfigError
-from formation_env.simulator import PAYLOAD_THETA_INDICES
+from formation_env.sim.simulator import PAYLOAD_THETA_INDICES
 
 RAND = Randomization(theta_scale=0.4, payload_prob=0.5, payload_time=(0.5, 2.0),
                      pose_noise=(0.01, 0.01, 0.02), vel_noise=(0.01, 0.02),

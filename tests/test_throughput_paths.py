@@ -11,13 +11,13 @@ import pytest
 from rng_reference import GOLDEN, MASK, counter_base, mix
 
 import formation_env
-from formation_env import _step_kernel as k
-from formation_env import rng
-from formation_env.dynamics import coefficients
+from formation_env.envs import kernels as k
+from formation_env.envs.sb3 import make_vec_env
+from formation_env.envs.scenarios import SCENARIOS
 from formation_env.errors import ConfigError
-from formation_env.sb3 import make_vec_env
-from formation_env.scenarios import SCENARIOS
-from formation_env.simulator import PAYLOAD_THETA_INDICES
+from formation_env.robot.dynamics import coefficients
+from formation_env.sim import rng
+from formation_env.sim.simulator import PAYLOAD_THETA_INDICES
 
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
@@ -136,8 +136,8 @@ def test_payload_events_in_the_kernel_match_the_simulators_own():
 
 # ------------------------------------------------------------------ the ziggurat itself
 def _ziggurat_reference(seed, episode, step, stream, lane):
-    """The ziggurat of formation_env._rng_kernel in Python integers and floats."""
-    from formation_env._rng_kernel import _K_WORD, _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
+    """The ziggurat of formation_env.sim.kernels in Python integers and floats."""
+    from formation_env.sim.kernels import _K_WORD, _ZIG_F, _ZIG_K, _ZIG_R, _ZIG_W
 
     base = counter_base(seed, episode, step, stream)
 

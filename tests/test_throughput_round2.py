@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from formation_env import planning as P
-from formation_env.rng import STREAM_RESET, uniform
+from formation_env.sim.rng import STREAM_RESET, uniform
 
 
 def _numpy_random_plan(seeds: np.ndarray, episodes: np.ndarray, families: tuple[str, ...],
@@ -127,7 +127,7 @@ def test_random_plan_below_the_bound_still_checks() -> None:
 
 
 def _rollout(num_threads: int, scenario: str, layer: str, n: int = 37, steps: int = 120) -> list[np.ndarray]:
-    from formation_env.core import FormationCore
+    from formation_env.envs.core import FormationCore
 
     core = FormationCore(n, scenario=scenario, action_layer=layer, num_threads=num_threads)
     core.reset(seed=3)
@@ -156,9 +156,9 @@ def test_threads_give_the_same_bits(scenario: str, layer: str) -> None:
 
 
 def test_num_threads_checked_capped_and_closable() -> None:
-    from formation_env.core import FormationCore
+    from formation_env.envs.core import FormationCore
+    from formation_env.envs.sb3 import make_vec_env
     from formation_env.errors import ConfigError
-    from formation_env.sb3 import make_vec_env
 
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ConfigError):

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import formation_env
-from formation_env.core import FormationCore
+from formation_env.envs.core import FormationCore
+from formation_env.envs.sb3 import make_vec_env
+from formation_env.envs.scenarios import Scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
-from formation_env.robots import ActuatorLimits, RobotParams
-from formation_env.sb3 import make_vec_env
-from formation_env.scenarios import Scenario
+from formation_env.robot.params import ActuatorLimits, RobotParams
 
 LAYERS = ("velocity", "compensation", "residual")
 

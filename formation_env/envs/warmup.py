@@ -1,0 +1,45 @@
+"""Compile (and cache) every kernel ahead of use: ``formation-env warmup``.
+
+A cold first use compiles the kernels for ~20 s (once per machine and source version, see
+:mod:`formation_env._jit`); four SubprocVecEnv workers on a cold cache each wait for it.
+Running this once (after install, in CI, before spawning workers) moves that wait here.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["warmup"]
+
+
+def warmup() -> float:
+    """Run every compiled path once: each action layer's env step and reset (the residual
+    one runs the adaptive compensator), random and fixed plans, noise, partial resets, and
+    the geometry, planning and simulator numpy APIs (formation_env's kernels; the
+    baselines' own are compiled by ``reproduce``). Returns the seconds it took (~0.5 s when cached)."""
+    from formation_env import geometry
+    from formation_env.envs.core import ACTION_LAYERS, FormationCore
+    from formation_env.envs.scenarios import Scenario
+    from formation_env.planning import make_plan, waypoint_trajectory
+    from formation_env.sim.simulator import BatchSimulator
+
+    start = time.perf_counter()
+    fig8 = Scenario.from_trajectory("warmup", waypoint_trajectory(
+        np.linspace(0.0, 20.0, 5), np.c_[np.sin(np.linspace(0.0, np.pi, 5)), np.linspace(0.0, 4.0, 5)]))
+    for layer in ACTION_LAYERS:
+        for scenario in ("paper", "train", fig8):  # analytic, random and tabulated plans
+            core = FormationCore(2, scenario=scenario, action_layer=layer)
+            core.reset(seed=0)
+            core.step(np.zeros((2, 3, 2)))
+            core.reset(indices=[1])
+    q = make_plan("paper")(0.0)[0]  # the numpy APIs have batch kernels of their own
+    x = geometry.inverse(q)
+    geometry.forward(x)
+    geometry.jacobian(x)
+    geometry.inverse_jacobian(q)
+    sim = BatchSimulator(1)
+    sim.reset(np.column_stack([x.reshape(3, 2), np.zeros(3)]))
+    sim.step(np.zeros((1, 3, 2)))
+    return time.perf_counter() - start
