@@ -303,7 +303,7 @@ def test_make_plan_dispatch():
 
 
 def test_bad_input_raises():
-    with pytest.raises(ConfigError, match="known plans: paper, circle"):
+    with pytest.raises(ConfigError, match="unknown plan .*; known: paper, circle"):
         P.make_plan("spiral")
     with pytest.raises(ConfigError, match="does not take"):
         P.make_plan("circle", radious=3.0)

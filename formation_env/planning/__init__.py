@@ -42,7 +42,7 @@ Submodules (everything public is re-exported here: import from ``formation_env.p
 * :mod:`~formation_env.planning.plans`: :class:`FormationPlan`, :class:`TrajectoryTable`, :class:`PlanTable`.
 * :mod:`~formation_env.planning.trajectories`: :func:`tabulate`, :func:`waypoint_trajectory`.
 * :mod:`~formation_env.planning.families`: the paper/circle/lemniscate/line plans, :func:`random_plan`.
-* :mod:`~formation_env.planning.registry`: :func:`make_plan` and :data:`PLAN_NAMES`.
+* :mod:`~formation_env.planning.registry`: :data:`PLANS` (the registry), :func:`make_plan`.
 * :mod:`~formation_env.planning.kernels`: the compiled formulas (numba; imported lazily).
 """
 
@@ -74,7 +74,7 @@ from formation_env.planning.families import _SMOOTH_TERMS as _SMOOTH_TERMS
 from formation_env.planning.families import circle_plan, lemniscate_plan, line_plan, paper_plan, random_plan
 from formation_env.planning.paths import SinusoidPath
 from formation_env.planning.plans import GRID_SNAP, FormationPlan, PlanTable, TrajectoryTable
-from formation_env.planning.registry import PLAN_NAMES, make_plan
+from formation_env.planning.registry import PLAN_NAMES, PLANS, make_plan
 from formation_env.planning.shapes import (
     PAPER_DURATION,
     PAPER_SHAPES,
@@ -92,6 +92,7 @@ __all__ = [
     "PAPER_SHAPES",
     "PAPER_SWITCH_TIMES",
     "PLAN_NAMES",
+    "PLANS",
     "FormationPlan",
     "PlanTable",
     "ShapeSchedule",

@@ -1,4 +1,4 @@
-"""Plans by name: :func:`make_plan` and :data:`PLAN_NAMES`, the one registry of plan names.
+"""Plans by name: :data:`PLANS`, the one registry of plan names, and :func:`make_plan`.
 
 The deterministic factories ("paper", "circle", "lemniscate", "line") and the random plans
 ("random" and one "random_<family>" per family of
@@ -18,6 +18,7 @@ from formation_env.planning._args import _batch_size
 from formation_env.planning.constants import FAMILIES
 from formation_env.planning.families import circle_plan, lemniscate_plan, line_plan, paper_plan, random_plan
 from formation_env.planning.plans import FormationPlan
+from formation_env.registry import Registry
 from formation_env.sim.rng import entropy_seed
 
 
@@ -63,14 +64,15 @@ _FACTORIES: dict[str, Callable[..., FormationPlan]] = {
     "lemniscate": lemniscate_plan,
     "line": line_plan,
 }
-#: Every plan name -> its builder: the one list of plan names (PLAN_NAMES is its keys).
-_BUILDERS: dict[str, Callable[..., FormationPlan]] = {
-    **{name: _deterministic(name, factory) for name, factory in _FACTORIES.items()},
-    "random": _random("random", None),
-    **{f"random_{f}": _random(f"random_{f}", (f,)) for f in FAMILIES},
-}
+#: Every plan name -> its builder ``(n, seeds, **kwargs) -> FormationPlan``: the one list of
+#: plan names (scenarios, make_plan and PLAN_NAMES read it).
+PLANS: Registry[Callable[..., FormationPlan]] = Registry("plan", [
+    *((name, _deterministic(name, factory)) for name, factory in _FACTORIES.items()),
+    ("random", _random("random", None)),
+    *((f"random_{f}", _random(f"random_{f}", (f,))) for f in FAMILIES),
+])
 #: Names :func:`make_plan` knows.
-PLAN_NAMES = tuple(_BUILDERS)
+PLAN_NAMES = PLANS.names
 
 
 def make_plan(name: str, n: int = 1, seeds: object = None, **kwargs: Any) -> FormationPlan:
@@ -81,8 +83,4 @@ def make_plan(name: str, n: int = 1, seeds: object = None, **kwargs: Any) -> For
     ("random", "random_<family>") take seeds (array, or a scalar with n), ``episode`` and
     :func:`random_plan`'s keywords; seeds=None draws a fresh seed from OS entropy.
     """
-    try:
-        builder = _BUILDERS[name]
-    except (KeyError, TypeError):
-        raise ConfigError(f"unknown plan {name!r}; known plans: {', '.join(PLAN_NAMES)}") from None
-    return builder(_batch_size(n), seeds, **kwargs)
+    return PLANS.resolve(name)(_batch_size(n), seeds, **kwargs)
