@@ -279,6 +279,7 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     venv.seed(seed0)
     obs = venv.reset()
     n = num_seeds
+    robots = venv.num_envs // n  # slot robots * k + i is robot i of formation k
     done_once = np.zeros(n, bool)
     out: dict[str, np.ndarray] = {m: np.zeros(n) for m in METRICS}
     failure = np.zeros(n, bool)
@@ -294,10 +295,10 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
         if record and not done_once[0]:
             trace["v_ref"][-1] = np.array(venv.core.signals["v_ref"][0])  # what this step applied
         running = ~done_once
-        returns[running] += rewards.reshape(n, 3).mean(axis=1)[running]
+        returns[running] += rewards.reshape(n, robots).mean(axis=1)[running]
         lengths[running] += 1
-        for k in np.flatnonzero(dones[::3] & ~done_once):
-            info = infos[3 * k]
+        for k in np.flatnonzero(dones[::robots] & ~done_once):
+            info = infos[robots * k]
             for m in METRICS:
                 out[m][k] = info["episode_metrics"][m]
             failure[k] = not info["TimeLimit.truncated"]
@@ -308,6 +309,7 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
 
         series = {k: np.array(v) for k, v in trace.items()}
         result["run"] = Run(method.name, series["t"], series["q"], series["q_des"], series["q_err"],
-                            series["pose"][:, :, :2].reshape(-1, 6), series["velocity"], series["v_ref"],
+                            series["pose"][:, :, :2].reshape(len(series["pose"]), -1), series["velocity"],
+                            series["v_ref"],
                             None, {m: float(out[m][0]) for m in METRICS})
     return result

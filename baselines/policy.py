@@ -13,6 +13,7 @@ import numpy as np
 
 from baselines.paper_config import PaperSettings
 from baselines.reproduce import paper_compensator
+from formation_env.compensation import Compensator
 from formation_env.control.multilayer import MultiLayerController
 
 __all__ = ["BaselinePolicy"]
@@ -24,17 +25,21 @@ class BaselinePolicy:
     Args:
         core: the env's :class:`formation_env.envs.core.FormationCore` (``env.core`` or
             ``env.unwrapped.core``); its plan and robots are used.
-        method: "none", "fixed" or "adaptive" (estimates: ``settings.estimate_error``).
+        method: "none", "fixed" or "adaptive" (estimates: ``settings.estimate_error``), or
+            any :class:`~formation_env.compensation.Compensator` instance, run as it is
+            through its ``__call__`` (numpy: a compensator of your own needs no compiled
+            form here, unlike the env's ``residual_base``).
         settings: gains and estimate error (default: the reproduction's).
     """
 
-    def __init__(self, core, method: str = "adaptive", settings: PaperSettings | None = None) -> None:
+    def __init__(self, core, method: str | Compensator = "adaptive",
+                 settings: PaperSettings | None = None) -> None:
         s = settings or PaperSettings()
         self.core = core
-        self.controller = MultiLayerController.for_robot(
-            core._plan_at, s.kappa, paper_compensator(method, s, core.robot.theta), core.robot, core.dt,
-            s.clip_vd_dot)
-        self.method = method
+        comp = method if isinstance(method, Compensator) else paper_compensator(method, s, core.robot.theta)
+        self.controller = MultiLayerController.for_robot(core._plan_at, s.kappa, comp, core.robot, core.dt,
+                                                         s.clip_vd_dot)
+        self.method = comp.name if isinstance(method, Compensator) else method
 
     def reset(self, indices: np.ndarray | None = None) -> None:
         """Call after the env's reset (all formations, or those in ``indices``)."""
@@ -49,4 +54,4 @@ class BaselinePolicy:
     def parallel_actions(self) -> dict[str, np.ndarray]:
         """Actions as the PettingZoo dict for an N = 1 env."""
         a = self.actions()[0]
-        return {f"robot_{i}": a[i] for i in range(3)}
+        return {f"robot_{i}": row for i, row in enumerate(a)}

@@ -124,3 +124,26 @@ def test_a_registry_refuses_a_taken_name_and_keeps_its_order():
 def test_options_for_a_compensator_that_takes_none_are_refused():
     with pytest.raises(ConfigError, match="'fixed' takes no options"):
         make_compensator("fixed", THETA, gamma=(1,) * 6)
+
+
+def test_a_python_compensator_runs_through_the_baseline_policy():
+    """The documented Python path for a compensator without a compiled form."""
+    from baselines.paper_config import PaperSettings
+    from baselines.policy import BaselinePolicy
+    from baselines.reproduce import paper_compensator
+
+    runs = []
+    for method in ("adaptive", paper_compensator("adaptive", PaperSettings(), THETA), PythonCompensator()):
+        core = FormationCore(2, "paper", action_layer="velocity")
+        core.reset(seed=0)
+        policy = BaselinePolicy(core, method)
+        policy.reset()
+        actions = []
+        for _ in range(20):
+            actions.append(policy.actions())
+            core.step(np.clip(actions[-1], -1, 1))
+        runs.append(np.array(actions))
+        last = policy.controller.last
+    np.testing.assert_array_equal(runs[0], runs[1])  # an instance = its name
+    np.testing.assert_allclose(last.v_ref, 1.1 * last.v_d)  # the Python compensator's own law ran
+    assert policy.method == "mine"

@@ -84,14 +84,14 @@ def test_a_partial_reset_observes_only_the_reset_formations():
     venv.reset()
     venv.step(np.zeros((18, 2)))
     core = venv.core
-    before = core._obs.copy()
+    before = core.obs.copy()
     signals = {name: np.array(v) for name, v in core.signals.items()}
     core.restart(indices=np.array([2, 4]))
     keep = np.array([0, 1, 3, 5])
-    np.testing.assert_array_equal(core._obs[keep], before[keep])
+    np.testing.assert_array_equal(core.obs[keep], before[keep])
     for name in ("pose", "velocity", "q_err"):
         np.testing.assert_array_equal(core.signals[name][keep], signals[name][keep])
-    assert not np.array_equal(core._obs[[2, 4]], before[[2, 4]])
+    assert not np.array_equal(core.obs[[2, 4]], before[[2, 4]])
 
 
 @pytest.mark.parametrize("layer", ["velocity", "residual"])
@@ -204,11 +204,16 @@ def test_the_ziggurat_of_a_formation_does_not_depend_on_the_batch():
 
 
 def test_the_kernel_config_carries_the_noise_settings(noise_method):
-    core = formation_env.parallel_env(scenario="test_noise", noise_method=noise_method).core
-    r = core.scenario.randomization
-    assert core._cfg[k.HAS_NOISE] == rng.NOISE_METHODS.index(noise_method) + 1
-    np.testing.assert_array_equal(core._cfg[k.NOISE_STD:k.NOISE_STD + 5], [*r.pose_noise, *r.vel_noise])
-    assert formation_env.parallel_env(scenario="paper").core._cfg[k.HAS_NOISE] == 0
+    env = formation_env.parallel_env(scenario="test_noise", noise_method=noise_method)
+    env.reset(seed=0)
+    r = env.core.scenario.randomization
+    config = env.core.records.config
+    expected = {"box-muller": k.NOISE_BOX_MULLER, "ziggurat": k.NOISE_ZIGGURAT}[noise_method]
+    assert config.noise == rng.NOISE_METHODS.index(noise_method) + 1 == expected
+    np.testing.assert_array_equal(config.noise_std, [*r.pose_noise, *r.vel_noise])
+    paper = formation_env.parallel_env(scenario="paper")
+    paper.reset(seed=0)
+    assert paper.core.records.config.noise == k.NO_NOISE
 
 
 # ------------------------------------------------------------------ the benchmark script
@@ -241,3 +246,43 @@ def test_the_benchmark_runs_a_scenario_without_peers(tmp_path, capsys):
     assert rates["n1"] > 0 and rates["nN"] > 0
     assert "scenario test_noise" in capsys.readouterr().out
     assert (tmp_path / "r.json").exists()
+
+
+# ------------------------------------------------------------------ the step's records
+def test_the_records_refuse_an_array_the_step_would_not_write_in_place():
+    """A copy (another dtype) or another numba type (read-only, strided) would leave the core
+    reading arrays the step never writes, or compile the step again: refused, naming the field."""
+    core = make_vec_env(2, scenario="train", action_layer="residual").core
+    core.reset(seed=0)
+    rec = core.records
+    reward = rec.outputs.reward
+    for bad in (reward.astype(np.float32), reward[:, ::2], _frozen(reward)):
+        with pytest.raises(TypeError, match="Outputs.reward"):
+            k.StepRecords(rec.config, rec.robots, rec.plans, rec.control, rec.compensation, rec.signals,
+                          rec.outputs._replace(reward=bad))
+    assert len(k.env_step.signatures) == 1  # one compiled step for every layer and N
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = a.copy()
+    a.flags.writeable = False
+    return a
+
+
+def test_a_pickled_or_copied_core_steps_like_the_original():
+    """The records (a structref, views) are rebuilt from the unpickled arrays, not copied."""
+    import copy
+    import pickle
+
+    core = make_vec_env(3, scenario="test_noise", action_layer="residual").core
+    core.reset(seed=4)
+    core.step(np.full((3, 3, 2), 0.3))
+    copies = [pickle.loads(pickle.dumps(core)), copy.deepcopy(core)]
+    a = np.random.default_rng(0).uniform(-1, 1, (3, 3, 2))
+    ref = core.step(a)
+    for other in copies:
+        got = other.step(a)
+        for x, y in zip(ref[:4], got[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(other.outputs.terminated, other.step(a)[2])
+        assert other.steps.tolist() == [3, 3, 3]

@@ -139,7 +139,8 @@ def _rollout(num_threads: int, scenario: str, layer: str, n: int = 37, steps: in
         done = np.flatnonzero(term | trunc)
         if done.size:
             out.append(core.reset(indices=done))
-    out += [core.sim._state.copy(), *(b.copy() for b in core._buf), core._stats.copy()]
+    out += [core.sim._state.copy(), *(b.copy() for b in core.records.signals),
+            *(b.copy() for b in core.outputs)]
     core.close()
     return out
 

@@ -1,7 +1,7 @@
 """Dynamic compensation layer (paper Section IV): none, fixed (eq. 9), adaptive (eqs. 9-10).
 
 Every compensator maps, per robot, the control layer's desired velocities v_d = [u_d, w_d],
-their time derivative v_d_dot and the measured velocities v = [u, w] (all (N, 3, 2)) to the
+their time derivative v_d_dot and the measured velocities v = [u, w] (all (N, R, 2)) to the
 references v_ref sent to the robots. Eq. 9 is linear in theta:
 
     v_ref = H^(v_d_dot + T(v_err)) + C^ v_d + F^ v_d = G theta^,
@@ -35,6 +35,7 @@ import numpy as np
 
 from formation_env.compensation import kernels as _kernels
 from formation_env.errors import ConfigError, InputError
+from formation_env.geometry import NUM_ROBOTS
 from formation_env.registry import Registry
 from formation_env.robot.params import validate_theta
 from formation_env.validation import require_positive_fields
@@ -82,12 +83,13 @@ class CompensatorGains:
 
 
 def regressor(v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, gains: CompensatorGains) -> np.ndarray:
-    """G (..., 3, 2, 6) of eq. 10 from v_d, v_d_dot, v (..., 3, 2), so that eq. 9 is
+    """G (..., R, 2, 6) of eq. 10 from v_d, v_d_dot, v (..., R, 2), so that eq. 9 is
     v_ref = G theta^ per robot."""
     v_d, v_d_dot, v = np.broadcast_arrays(*(np.asarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v)))
     G = np.empty(v_d.shape[:-1] + (2, 6))
-    flat = [np.ascontiguousarray(z).reshape(-1, 3, 2) for z in (v_d, v_d_dot, v)]
-    _kernels.regressor_batch(*flat, gains.as_array(), G.reshape(-1, 3, 2, 6))
+    robots = v_d.shape[-2]
+    flat = [np.ascontiguousarray(z).reshape(-1, robots, 2) for z in (v_d, v_d_dot, v)]
+    _kernels.regressor_batch(*flat, gains.as_array(), G.reshape(-1, robots, 2, 6))
     return G
 
 
@@ -114,11 +116,11 @@ class Compensator(ABC):
 
     @abstractmethod
     def __call__(self, v_d: np.ndarray, v_d_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
-        """v_ref (N, 3, 2) from v_d, v_d_dot, v (each (N, 3, 2)); dt = Ts [s]."""
+        """v_ref (N, R, 2) from v_d, v_d_dot, v (each (N, R, 2)); dt = Ts [s]."""
 
     @property
     def theta_hat(self) -> np.ndarray | None:
-        """Current estimates (N, 3, 6), or None for a compensator without a model."""
+        """Current estimates (N, R, 6), or None for a compensator without a model."""
         return None
 
     def kernel_args(self) -> tuple | None:
@@ -154,24 +156,41 @@ class FixedCompensation(Compensator):
     """Eq. 9 with constant estimates theta^ (the paper's second simulation).
 
     Args:
-        theta_hat: (6,), (3, 6) or (N, 3, 6) estimates (N broadcast at reset).
+        theta_hat: (6,), (R, 6) or (N, R, 6) estimates (N broadcast at reset); eqs. 9-10 are
+            per robot, so R is any count (theta_hat's; for a (6,) row, ``num_robots``).
         gains: T(v_err) gains.
+        num_robots: R for a (6,) theta_hat (default 3, the paper's triangle); with a robot
+            axis in theta_hat it must agree with it (None: theta_hat's).
     """
 
     name = "fixed"
 
-    def __init__(self, theta_hat: np.ndarray, gains: CompensatorGains | None = None) -> None:
+    def __init__(self, theta_hat: np.ndarray, gains: CompensatorGains | None = None,
+                 num_robots: int | None = None) -> None:
         theta_hat = np.asarray(theta_hat, dtype=np.float64)
         if theta_hat.shape[-1:] != (6,) or not np.isfinite(theta_hat).all():
             raise ConfigError(f"theta_hat must be finite with shape (..., 6), got {theta_hat.shape}")
         validate_theta(theta_hat)
+        robots = theta_hat.shape[-2] if theta_hat.ndim >= 2 else NUM_ROBOTS
+        if num_robots is not None:
+            if isinstance(num_robots, bool) or not isinstance(num_robots, (int, np.integer)) \
+                    or num_robots < 1 or (theta_hat.ndim >= 2 and num_robots != robots):
+                raise ConfigError(f"num_robots must be an int >= 1 matching theta_hat's robots, got "
+                                  f"{num_robots!r} for theta_hat of shape {theta_hat.shape}")
+            robots = int(num_robots)
         self.theta0 = theta_hat
         self.gains = gains or CompensatorGains()
         self._args: tuple | None = None
-        self._theta = np.broadcast_to(theta_hat, (1, 3, 6)).copy() if theta_hat.ndim < 3 else theta_hat.copy()
+        self._theta = (np.broadcast_to(theta_hat, (1, robots, 6)).copy() if theta_hat.ndim < 3
+                       else theta_hat.copy())
+
+    @property
+    def num_robots(self) -> int:
+        """R, the robots per formation the estimates are for."""
+        return self._theta.shape[1]
 
     def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
-        base = np.broadcast_to(self.theta0, (num_formations, 3, 6))
+        base = np.broadcast_to(self.theta0, (num_formations, self.num_robots, 6))
         if indices is None or self._theta.shape[0] != num_formations:
             self._theta = base.copy()
         else:
@@ -194,7 +213,7 @@ class FixedCompensation(Compensator):
         return self._args
 
     def _bounds(self) -> np.ndarray:
-        return np.zeros((self._theta.shape[0], 2, 3, 6))  # no update, no projection
+        return np.zeros((self._theta.shape[0], 2, *self._theta.shape[1:]))  # no update, no projection
 
     def _adapt_params(self) -> np.ndarray:
         return np.zeros(12)
@@ -203,11 +222,11 @@ class FixedCompensation(Compensator):
         """v_ref of eq. 9 for the current estimates (then, for AdaptiveCompensation, the
         update of eq. 10)."""
         v_d, v_d_dot, v = (np.ascontiguousarray(z, dtype=np.float64) for z in (v_d, v_d_dot, v))
-        n = self._theta.shape[0]
+        n, robots = self._theta.shape[:2]
         for name, arr in (("v_d", v_d), ("v_d_dot", v_d_dot), ("v", v)):
-            _check(name, arr, (n, 3, 2))
+            _check(name, arr, (n, robots, 2))
         kind, theta, bounds, adapt, gains = self.kernel_args()
-        v_ref = np.empty((n, 3, 2))
+        v_ref = np.empty((n, robots, 2))
         _kernels.compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, float(dt), gains, v_ref)
         return v_ref
 
@@ -244,8 +263,9 @@ class AdaptiveCompensation(FixedCompensation):
         Gamma: tuple[float, ...] | None = None,
         floor: tuple[float, ...] = THETA_FLOOR,
         box: float | None = 4.0,
+        num_robots: int | None = None,
     ) -> None:
-        super().__init__(theta_hat, gains)
+        super().__init__(theta_hat, gains, num_robots)
         if box is not None and not box > 1.0:
             raise ConfigError(f"box must be > 1 (or None), got {box!r}")
         self.box = box
@@ -264,13 +284,13 @@ class AdaptiveCompensation(FixedCompensation):
         return np.concatenate([self.gamma, self.gamma * self.Gamma])
 
     def _bounds(self) -> np.ndarray:
-        """(N, 2, 3, 6) projection set [lower, upper] of theta^: the floors, and the box
+        """(N, 2, R, 6) projection set [lower, upper] of theta^: the floors, and the box
         th1, th2, th4, th6 in [th0 / box, box th0], th3, th5 in +- box max(|th0|, 0.05)
         (th0: the initial estimates) unless box is None."""
-        n = self._theta.shape[0]
-        mag = np.abs(np.broadcast_to(self.theta0, (n, 3, 6)))
-        lo = np.broadcast_to(self.floor, (n, 3, 6)).copy()
-        hi = np.full((n, 3, 6), np.inf)
+        shape = self._theta.shape  # (N, R, 6)
+        mag = np.abs(np.broadcast_to(self.theta0, shape))
+        lo = np.broadcast_to(self.floor, shape).copy()
+        hi = np.full(shape, np.inf)
         if self.box is not None:
             signed = np.zeros(6, dtype=bool)
             signed[[2, 4]] = True

@@ -20,6 +20,7 @@ import numpy as np
 
 from formation_env.control import kernels as _kernels
 from formation_env.errors import ConfigError
+from formation_env.geometry import NUM_ROBOTS
 
 __all__ = ["FormationController", "formation_error", "robot_velocities"]
 
@@ -90,10 +91,11 @@ def robot_velocities(q: np.ndarray, q_dot_ref: np.ndarray, psi: np.ndarray, a: n
         psi: (N, 3) measured robot headings [rad].
         a: (3,) or (N, 3) point-of-interest offsets [m].
     Degenerate measured shapes do not raise here (check=False): the env flags them.
+    J^-1 is the paper's triangle's (eqs. 3-5): 6 formation velocities to its 3 robots.
     """
     q = _rows(q, 6)
     n = q.shape[0]
-    out = np.empty((n, 3, 2))
-    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, 3)))
-    _kernels.velocities_batch(q, _rows(q_dot_ref, 6), _rows(psi, 3), a, out)
+    out = np.empty((n, NUM_ROBOTS, 2))
+    a = np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, NUM_ROBOTS)))
+    _kernels.velocities_batch(q, _rows(q_dot_ref, 6), _rows(psi, NUM_ROBOTS), a, out)
     return out

@@ -19,33 +19,42 @@ from formation_env import geometry
 from formation_env.compensation.compensators import Compensator
 from formation_env.control import kernels as _kernels
 from formation_env.control.law import FormationController, formation_error, robot_velocities
+from formation_env.geometry import NUM_ROBOTS
 
 __all__ = ["LayerSignals", "MultiLayerController", "VelocityDifferentiator"]
 
 
 class VelocityDifferentiator:
-    """Backward difference of v_d (N, 3, 2) per control period, clipped to +-clip."""
+    """Backward difference of v_d (N, R, 2) per control period, clipped to +-clip.
 
-    def __init__(self, dt: float, clip: tuple[float, float] = (np.inf, np.inf)) -> None:
+    R (robots per formation) is the last v_d's (before any: ``num_robots``, default 3); a
+    v_d of another shape starts the history afresh."""
+
+    def __init__(self, dt: float, clip: tuple[float, float] = (np.inf, np.inf),
+                 num_robots: int = NUM_ROBOTS) -> None:
         self.dt = float(dt)
         self.clip = np.asarray(clip, dtype=np.float64)
+        self.num_robots = int(num_robots)
         self._prev: np.ndarray | None = None
 
-    def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
-        if indices is None or self._prev is None or self._prev.shape[0] != num_formations:
-            self._prev = np.full((num_formations, 3, 2), np.nan)
+    def reset(self, num_formations: int, indices: np.ndarray | None = None,
+              num_robots: int | None = None) -> None:
+        robots = self.num_robots if num_robots is None else int(num_robots)
+        if indices is None or self._prev is None or self._prev.shape[:2] != (num_formations, robots):
+            self._prev = np.full((num_formations, robots, 2), np.nan)
         else:
             self._prev[indices] = np.nan
+        self.num_robots = robots
 
     @property
     def previous(self) -> np.ndarray | None:
-        """(N, 3, 2) the last v_d (NaN after a reset); updated in place by each call."""
+        """(N, R, 2) the last v_d (NaN after a reset); updated in place by each call."""
         return self._prev
 
     def __call__(self, v_d: np.ndarray) -> np.ndarray:
         v_d = np.ascontiguousarray(v_d, dtype=np.float64)
         if self._prev is None or self._prev.shape != v_d.shape:
-            self.reset(v_d.shape[0])
+            self.reset(v_d.shape[0], num_robots=v_d.shape[1])
         rate = np.empty_like(v_d)
         _kernels.differentiate_batch(v_d, self._prev, self.dt, self.clip, rate)
         return rate
@@ -110,7 +119,7 @@ class MultiLayerController:
 
     def desired_velocities(self, t: np.ndarray, pose: np.ndarray) -> LayerSignals:
         """Run planning, control layer and conversion (everything above compensation)."""
-        x = pose[..., :2].reshape(pose.shape[0], 6)
+        x = pose[..., :2].reshape(pose.shape[0], 2 * NUM_ROBOTS)  # the triangle's x of eqs. 3-5
         q = geometry.forward(x, check=False)
         q_des, q_des_dot = self.plan(t)
         q_dot_ref = self.control(q, q_des, q_des_dot)

@@ -145,7 +145,7 @@ class RenderMixin:
         m = core.max_cycles + 1
         try:
             # the plan is per formation: repeat formation 0 once per grid time
-            q_des, _ = core._plan.select(np.zeros(m, dtype=np.intp))(np.arange(m) * core.dt)
+            q_des, _ = core.plan.select(np.zeros(m, dtype=np.intp))(np.arange(m) * core.dt)
         except FormationEnvError as exc:  # e.g. a custom path that stops: draw without it
             warnings.warn(f"render: no desired path drawn ({exc})", RuntimeWarning, stacklevel=3)
             return None, None

@@ -3,23 +3,19 @@
 The PettingZoo env, the centralised Gymnasium env and the SB3 VecEnv are thin views over
 :class:`FormationCore`; N = 1 for the first two. The core owns the simulator (robot layer),
 the planning layer and, for the ``compensation`` and ``residual`` action layers, the
-control layer, the J^-1 / K_r^-1 conversion and a baseline compensator (imported lazily
-from ``baselines``, so ``import formation_env`` does not pull them in).
+control layer, the J^-1 / K_r^-1 conversion and a compensator under the residual
+(:mod:`formation_env.control`, :mod:`formation_env.compensation`). Where the agent acts:
+:mod:`formation_env.envs.action_layers`; what it observes:
+:mod:`formation_env.envs.observation`.
 
-Where the agent acts (``action_layer``), per robot, with a normalised action a in [-1, 1]^2:
-
-* ``velocity``: v_ref = a * ref_max (the robot layer's input; ref_max = [u_max th4,
-  w_max th6] per robot, ~[0.75 m/s, 1.88 rad/s] for the Pioneer).
-* ``compensation``: same mapping; the agent replaces the compensation layer and observes
-  v_d, v_d_dot, v and the velocity error.
-* ``residual``: v_ref = v_ref_base + a * residual_scale, v_ref_base from the baseline
-  compensator (adaptive by default); a = 0 gives the baseline exactly.
-v_ref is then clipped to +-ref_max (the servo accepts no more).
-
-A step is one compiled call (:func:`formation_env.envs.kernels.env_step`) over the
-simulator's arrays, the plan table, the controller's state (v_d history, theta^) and the
-buffers below (with ``num_threads`` T > 1: T calls at once, over contiguous formation
-ranges, same numbers); the Python here validates, allocates and hands out copies.
+A step is one compiled call (:func:`formation_env.envs.kernels.env_step`) over the step's
+named records (:class:`formation_env.envs.kernels.StepRecords`: configuration, the
+simulator's arrays, the plan table, the controller's state (v_d history, theta^), the
+signals and outputs), built once and rebuilt only when one of their arrays is replaced
+(with ``num_threads`` T > 1: T calls at once, over contiguous formation ranges, same
+numbers); the Python here validates, allocates and hands out copies. The faces read the
+results through :attr:`FormationCore.obs`, :attr:`FormationCore.outputs` and
+:attr:`FormationCore.steps`.
 """
 
 from __future__ import annotations
@@ -37,7 +33,9 @@ import numpy as np
 
 from formation_env import geometry
 from formation_env.compensation import COMPENSATORS, Compensator, make_compensator
+from formation_env.envs import observation
 from formation_env.envs.action_layers import ACTION_LAYERS
+from formation_env.envs.constants import OBS_CLIP, OBS_Q_DES_DOT_SCALE, OBS_Q_ERR_SCALE
 from formation_env.envs.scenarios import Scenario, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.planning import FormationPlan, PlanTable
@@ -50,9 +48,6 @@ __all__ = ["ACTION_LAYERS", "DEFAULT_KAPPA", "FormationCore", "RewardWeights", "
 
 #: Control-layer gains (eq. 6); equal to baselines.paper_config.PaperSettings.kappa.
 DEFAULT_KAPPA = (1.3,) * 6
-_ERR_SCALE = np.array([1.0, 1.0, np.pi, 1.0, 1.0, np.pi])  # q_err [m, m, rad, m, m, rad]
-_QDOT_SCALE = np.array([0.5, 0.5, 1.0, 0.5, 0.5, 1.0])  # q_des_dot [m/s, rad/s]
-OBS_CLIP = 10.0
 
 
 @dataclass(frozen=True)
@@ -233,23 +228,26 @@ class FormationCore:
         self.residual_base = residual_base
         self.estimate_error = estimate_error
         self._controller = self._make_controller() if action_layer != "velocity" else None
-        self.obs_dim = {"velocity": 23, "compensation": 29, "residual": 31}[action_layer]
+        self.obs_dim = observation.obs_dim(action_layer)  # entries per robot
         self._plans: PlanTable | None = None
+        from formation_env.envs import kernels as k  # numba: not at import formation_env
+
         n = self.n
-        # buffers the step kernel writes (formation_env.envs.kernels.env_step's ``buf``)
-        self._buf = (np.zeros((n, 3, 3)), np.zeros((n, 3, 2)), *(np.zeros((n, 6)) for _ in range(4)),
-                     *(np.zeros((n, 3, 2)) for _ in range(6)))
+        # the records the step kernel reads and writes (formation_env.envs.kernels): the
+        # signals and outputs are written in place, the observation is a new array each step
+        self._signals = k.Signals(np.zeros((n, 3, 3)), np.zeros((n, 3, 2)),
+                                  *(np.zeros((n, 6)) for _ in range(4)),  # q, q_des, q_des_dot, q_err
+                                  *(np.zeros((n, 3, 2)) for _ in range(6)))
+        self._outputs = k.Outputs(np.zeros((n, 3)), *(np.zeros(n, dtype=bool) for _ in range(5)),
+                                  *(np.zeros(n) for _ in range(7)))
+        self._make_views()
         self._obs = np.zeros((n, 3, self.obs_dim), np.float32)
-        self._reward = np.zeros((n, 3))
-        self._flags = np.zeros((n, 5), dtype=bool)  # terminated, truncated, collision, diverged, degenerate
-        # running episode indexes: sum Ts ||e|| (P_F, S_F), sum t Ts ||e||, sum Ts ||e||^2, effort
-        self._stats = np.zeros((n, 7))
         self._everyone = np.ones(n, dtype=bool)
-        self._cfg = self._kernel_config()
-        if self._controller is not None:
-            c = self._controller
-            self._ctrl_static = (c.control.gain_array, c.control.saturation_array, c.differentiator.clip)
-        self._no_comp = (0, np.zeros((n, 3, 6)), np.zeros((n, 2, 3, 6)), np.zeros(12), np.ones(4))
+        self._config = self._step_config()
+        # the StepRecords of the next kernel call, rebuilt (_sync_records) when one of its
+        # arrays is replaced: at a reset (plans, v_d history, theta^) or a setting's change
+        self._records: Any = None
+        self._sources: tuple = ()  # what the records were built from, by identity
         self.num_threads = config_int(num_threads, "num_threads")
         # contiguous formation ranges, one per thread (no more threads than formations)
         bounds = np.linspace(0, n, min(self.num_threads, n) + 1).round().astype(int).tolist()
@@ -258,25 +256,39 @@ class FormationCore:
         if len(self._ranges) > 1:
             self._pool = ThreadPoolExecutor(len(self._ranges) - 1, thread_name_prefix="formation_env")
 
-    def _kernel_config(self) -> np.ndarray:
+    def _make_views(self) -> None:
+        """The read-only views the accessors hand out (made once: the arrays stay)."""
+        self._public_outputs = type(self._outputs)(*(_read_only(a) for a in self._outputs))
+        self._public_steps = _read_only(self.sim._ep.step)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a pickle (SuperSuit's copies, SubprocVecEnv) would turn the views into copies and
+        # cannot hold the structref: both are made again from the unpickled arrays
+        state = self.__dict__.copy()
+        for key in ("_public_outputs", "_public_steps", "_records", "_sources"):
+            del state[key]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._make_views()
+        self._records, self._sources = None, ()
+
+    def _step_config(self) -> Any:
+        """The kernel's StepConfig record from the configuration."""
         from formation_env.envs import kernels as k
 
         w = self.reward_weights
-        cfg = np.zeros(k.CFG_SIZE)
-        cfg[[k.DT, k.W_POSE, k.W_SHAPE, k.W_VELOCITY, k.W_EFFORT, k.W_FAILURE]] = (
-            self.dt, w.pose, w.shape, w.velocity, w.effort, w.failure)
-        cfg[[k.COLLISION, k.DIVERGENCE, k.MAX_CYCLES, k.LAYER, k.SUBSTEPS, k.OBS_CLIP]] = (
-            self.collision_distance, self.divergence_error, self.max_cycles,
-            self.layer.code, self.sim.substeps, OBS_CLIP)
-        cfg[k.RES_SCALE:k.RES_SCALE + 2] = self.residual_scale
-        cfg[k.INV_V_MAX:k.INV_V_MAX + 2] = 1.0 / self.v_max
-        cfg[k.INV_ACC_SCALE:k.INV_ACC_SCALE + 2] = 1.0 / self.acc_scale
-        cfg[k.INV_ERR_SCALE:k.INV_ERR_SCALE + 6] = 1.0 / _ERR_SCALE
-        cfg[k.INV_QDOT_SCALE:k.INV_QDOT_SCALE + 6] = 1.0 / _QDOT_SCALE
         r = self.sim.randomization  # the kernel draws the sensor noise itself
-        cfg[k.HAS_NOISE] = NOISE_METHODS.index(self.sim.noise_method) + 1 if r.has_noise else 0
-        cfg[k.NOISE_STD:k.NOISE_STD + 5] = (*r.pose_noise, *r.vel_noise)
-        return cfg
+        noise = NOISE_METHODS.index(self.sim.noise_method) + 1 if r.has_noise else k.NO_NOISE
+        return k.StepConfig(
+            dt=self.dt, w_pose=w.pose, w_shape=w.shape, w_velocity=w.velocity, w_effort=w.effort,
+            w_failure=w.failure, collision=self.collision_distance, divergence=self.divergence_error,
+            max_cycles=self.max_cycles, layer=self.layer.code, substeps=self.sim.substeps, obs_clip=OBS_CLIP,
+            noise=noise, residual_scale=self.residual_scale.copy(), inv_v_max=1.0 / self.v_max,
+            inv_acc_scale=1.0 / self.acc_scale, inv_err_scale=1.0 / np.array(OBS_Q_ERR_SCALE),
+            inv_qdot_scale=1.0 / np.array(OBS_Q_DES_DOT_SCALE),
+            noise_std=np.array([*r.pose_noise, *r.vel_noise], np.float64))
 
     # ------------------------------------------------------------------ construction
     def _resolve_max_cycles(self, value: int | None, scenario: Scenario) -> int:
@@ -298,7 +310,8 @@ class FormationCore:
         arg = None if value is None else config_int(value, "max_cycles")
         self._max_cycles_arg = arg
         self._max_cycles = self._resolve_max_cycles(arg, self._scenario)
-        self._cfg = self._kernel_config()
+        self._config = self._step_config()
+        self._records = None  # rebuilt before the next kernel call
 
     def _make_controller(self):
         from formation_env.control.multilayer import MultiLayerController
@@ -334,7 +347,8 @@ class FormationCore:
         self._scenario = new
         self.sim.randomization = new.randomization
         self._max_cycles = self._resolve_max_cycles(self._max_cycles_arg, new)
-        self._cfg = self._kernel_config()
+        self._config = self._step_config()
+        self._records = None  # rebuilt before the next kernel call
 
     @property
     def started(self) -> bool:
@@ -386,17 +400,19 @@ class FormationCore:
             self.sim.reset(pose0, indices=idx)
         else:
             self.sim.reset(pose0, seed=keys, indices=idx)
-        self._buf[-1][idx] = 0.0  # previous action
+        self._signals.prev_action[idx] = 0.0
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
-        self._stats[idx] = 0.0
+        for name in _RUNNING_INDEXES:
+            getattr(self._outputs, name)[idx] = 0.0
+        self._sync_records()
         if indices is None:
             active = self._everyone
             self._obs = np.empty_like(self._obs)  # never write into an array handed out
         else:
             active = np.zeros(self.n, dtype=bool)
             active[idx] = True
-        self._run_kernel(False, active, self._buf[-1])
+        self._run_kernel(False, active, self._signals.prev_action)  # (the action is not read)
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -408,15 +424,14 @@ class FormationCore:
         nothing is advanced).
         """
         self.advance(action)
-        f = self._flags
-        info = {"collision": f[:, 2].copy(), "diverged": f[:, 3].copy(), "t": self.sim.t}
-        return self._obs.copy(), self._reward.copy(), f[:, 0].copy(), f[:, 1].copy(), info
+        out = self._outputs
+        info = {"collision": out.collision.copy(), "diverged": out.diverged.copy(), "t": self.sim.t}
+        return self._obs.copy(), out.reward.copy(), out.terminated.copy(), out.truncated.copy(), info
 
     def advance(self, action: object) -> None:
-        """:meth:`step` without building its return values: the results are in ``_obs``
-        (N, 3, D), a new array each step, and in the buffers ``_reward`` (N, 3) and
-        ``_flags`` (N, 5: terminated, truncated, collision, diverged, degenerate), valid
-        until the next step."""
+        """:meth:`step` without building its return values: the results are in :attr:`obs`
+        (N, 3, D), a new array each step, and in :attr:`outputs` (reward, terminated,
+        truncated, ..., valid until the next step)."""
         if self._plans is None:
             raise ResetNeeded("step() before reset(); call reset() first")
         arr = action_array(action, (self.n, 3, 2), "action", "(formations, robots, [u, w])")
@@ -429,16 +444,40 @@ class FormationCore:
         self._obs = np.empty_like(self._obs)
         self._run_kernel(True, self._everyone, arr)
 
+    def _sync_records(self) -> None:
+        """Rebuild the kernel's records if one of their arrays was replaced since (a full
+        reset replaces the plan table, the v_d history and theta^; a partial one may grow
+        the plan table); a check by identity, ~5 us, otherwise (a rebuild: ~0.2 ms)."""
+        from formation_env.envs import kernels as k
+
+        c = self._controller
+        sources = (self._config, self._plans.arrays, self.sim._coef,
+                   None if c is None else c.differentiator.previous,
+                   c.compensator.kernel_args() if self.layer.has_base else None)
+        if self._records is not None and len(sources) == len(self._sources) \
+                and all(a is b for a, b in zip(sources, self._sources, strict=True)):
+            return
+        config, plans, coef, prev_v_d, comp = sources
+        sim, ep = self.sim, self.sim._ep
+        # a and ref_max are constants (never written); at N = 1 the simulator's are read-only
+        # broadcasts, another numba type: the kernel gets writeable copies (one compiled step)
+        robots = k.Robots(sim._state, sim._trig, ep.step, _writeable(sim._ref_max), ep.delta, coef,
+                          _writeable(sim._a), _writeable(sim._limits), ep.seed, ep.episode, ep.theta,
+                          ep.payload_at, ep.payload_factor)
+        control = k.no_control() if c is None else k.Control(
+            np.ascontiguousarray(c.control.gain_array), np.ascontiguousarray(c.control.saturation_array),
+            np.array(c.differentiator.clip, dtype=np.float64), prev_v_d)
+        compensation = k.no_compensation() if comp is None else k.Compensation(*comp)
+        self._records = k.StepRecords(config, robots, k.Plans(*plans), control, compensation, self._signals,
+                                      self._outputs)
+        self._sources = sources
+
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray) -> None:
         from formation_env.envs import kernels as k
 
-        sim = self.sim
-        ep = sim._ep
-        args = (stepping, active, action, self._cfg, sim._state, sim._trig, ep.step,
-                sim._ref_max, ep.delta, sim._coef, sim._a, sim._limits,
-                (ep.seed, ep.episode, ep.theta, ep.payload_at, ep.payload_factor),
-                self._plans.arrays, self._ctrl_arrays(), self._comp_arrays(), self._buf, self._obs,
-                self._reward, self._flags, self._stats)
+        if self._records is None:  # a setting changed since the last reset
+            self._sync_records()
+        args = (stepping, active, action, self._obs, self._records)
         if self._pool is None or not stepping:  # a reset's few formations: one call
             code = k.env_step(*args, 0, self.n)
         else:  # the other ranges in the pool, the first here; all finish before we return
@@ -449,7 +488,7 @@ class FormationCore:
                 codes = [f.result() for f in futures]  # re-raises a thread's error
             code = max([code, *codes])  # PATH_STOPPED (2) over OK (0)
         if code == k.PATH_STOPPED:  # the plan's own check gives the message
-            self._plan(sim.t)
+            self._plan(self.sim.t)
 
     def close(self) -> None:
         """Stop the step threads (num_threads > 1); the core still works afterwards, in one
@@ -458,16 +497,44 @@ class FormationCore:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def _ctrl_arrays(self) -> tuple:
-        c = self._controller
-        if c is None:
-            return _NO_CTRL_SCALARS + (self._buf[-1],)
-        return self._ctrl_static + (c.differentiator.previous,)
+    # ------------------------------------------------------------------ results
+    @property
+    def obs(self) -> np.ndarray:
+        """(N, 3, D) float32 observation of the last step or reset: a new array each step
+        (the caller may keep it; a partial reset writes its rows into the current one)."""
+        return self._obs
 
-    def _comp_arrays(self) -> tuple:
-        if self.action_layer != "residual":
-            return self._no_comp
-        return self._controller.compensator.kernel_args()  # checked by compiled_compensator
+    @property
+    def outputs(self) -> Any:
+        """The last step's results, read-only views valid until the next step
+        (:class:`formation_env.envs.kernels.Outputs`): reward (N, 3); terminated, truncated,
+        collision, diverged, degenerate (N,) bool; the running indexes iae_p, iae_s, itae_p,
+        itae_s, sse_p, sse_s, effort (N,) (see :meth:`episode_metrics`)."""
+        return self._public_outputs
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(N,) int64 steps since each formation's reset (a read-only view)."""
+        return self._public_steps
+
+    @property
+    def records(self) -> Any:
+        """The compiled step's :class:`formation_env.envs.kernels.StepRecords` (None before
+        the first reset): its config, robots, plans, control, compensation, signals and
+        outputs records (the kernel's own arrays: read, do not write)."""
+        if self._records is None and self._plans is not None:
+            self._sync_records()
+        return self._records
+
+    @property
+    def plan(self) -> FormationPlan | None:
+        """The formations' current plans (None before the first reset)."""
+        return self._plan
+
+    def max_cycles_for(self, scenario: str | Scenario) -> int:
+        """The truncation length an episode of ``scenario`` would get (the max_cycles given,
+        else that scenario's duration / dt)."""
+        return self._resolve_max_cycles(self._max_cycles_arg, get_scenario(scenario))
 
     @property
     def signals(self) -> dict[str, np.ndarray]:
@@ -478,14 +545,14 @@ class FormationCore:
         layers: v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline's)."""
         if self._plans is None:
             return {}
-        pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, v_ref, _ = self._buf
-        s = {"t": self.sim.t, "pose": pose, "velocity": vel, "q": q, "q_des": q_des,
-             "q_des_dot": q_des_dot, "q_err": q_err, "degenerate": self._flags[:, 4],
-             "v_ref": v_ref}
+        sig = self._signals
+        s = {"t": self.sim.t, "pose": sig.pose, "velocity": sig.velocity, "q": sig.q, "q_des": sig.q_des,
+             "q_des_dot": sig.q_des_dot, "q_err": sig.q_err, "degenerate": self._outputs.degenerate,
+             "v_ref": sig.v_ref}
         if self.action_layer != "velocity":
-            s.update(v_d=v_d, v_d_dot=v_d_dot, v_err=v_err)
+            s.update(v_d=sig.v_d, v_d_dot=sig.v_d_dot, v_err=sig.v_err)
         if self.action_layer == "residual":
-            s["v_ref_base"] = v_base
+            s["v_ref_base"] = sig.v_ref_base
         return s
 
     def episode_metrics(self, indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -493,12 +560,12 @@ class FormationCore:
         and S_F (Table I's, sum Ts ||e|| and sum t Ts ||e||), RMSE_P/RMSE_S = sqrt(mean
         ||e||^2) and effort = sum Ts mean_i ||v_ref_i||^2 [(m/s)^2 s + (rad/s)^2 s]."""
         sel = slice(None) if indices is None else np.asarray(indices)
-        st = self._stats[sel]  # a copy for an index array, a view for all
+        out = self._outputs
         duration = np.maximum(self.sim._ep.step[sel] * self.dt, self.dt)
-        return {"IAE_P": st[:, 0].copy(), "IAE_S": st[:, 1].copy(),
-                "ITAE_P": st[:, 2].copy(), "ITAE_S": st[:, 3].copy(),
-                "RMSE_P": np.sqrt(st[:, 4] / duration), "RMSE_S": np.sqrt(st[:, 5] / duration),
-                "effort": st[:, 6].copy()}
+        return {"IAE_P": out.iae_p[sel].copy(), "IAE_S": out.iae_s[sel].copy(),
+                "ITAE_P": out.itae_p[sel].copy(), "ITAE_S": out.itae_s[sel].copy(),
+                "RMSE_P": np.sqrt(out.sse_p[sel] / duration), "RMSE_S": np.sqrt(out.sse_s[sel] / duration),
+                "effort": out.effort[sel].copy()}
 
 
 def compiled_compensator(comp: Compensator, num_formations: int) -> Compensator:
@@ -558,5 +625,17 @@ def make_core(num_formations: int, owner: str, **kwargs: Any) -> FormationCore:
     return FormationCore(num_formations, **kwargs)
 
 
-#: control-layer parameters passed (unused) to the kernel for the velocity layer
-_NO_CTRL_SCALARS = (np.ones(6), np.full(6, np.inf), np.full(2, np.inf))
+#: the Outputs fields that accumulate over an episode (zeroed at its reset)
+_RUNNING_INDEXES = ("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort")
+
+
+def _writeable(array: np.ndarray) -> np.ndarray:
+    """``array``, or a copy if it is read-only (for arrays nobody writes)."""
+    return array if array.flags.writeable else array.copy()
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array`` (made once: the kernel keeps writing the array)."""
+    view = array.view()
+    view.flags.writeable = False
+    return view

@@ -31,7 +31,6 @@ from gymnasium import spaces
 from formation_env import MAX_EPISODE_STEPS
 from formation_env.envs._rendering import RenderMixin, check_render_mode
 from formation_env.envs.core import OBS_CLIP, make_core
-from formation_env.envs.scenarios import get_scenario
 from formation_env.errors import ResetNeeded
 from formation_env.sim.rng import seed_key
 from formation_env.validation import action_array
@@ -83,8 +82,7 @@ class FormationGymEnv(RenderMixin, gym.Env):
             return
         core = self.core
         scenario = options.get("scenario") if isinstance(options, dict) else None
-        cycles = core.max_cycles if scenario is None else core._resolve_max_cycles(
-            core._max_cycles_arg, get_scenario(scenario))
+        cycles = core.max_cycles if scenario is None else core.max_cycles_for(scenario)
         if cycles > MAX_EPISODE_STEPS:
             self._warned_limit = True
             warnings.warn(f"{self.spec.id}: episodes of max_cycles={cycles} steps are cut at "

@@ -1,14 +1,32 @@
 """The environment step as one compiled call (see :class:`formation_env.envs.core.FormationCore`).
 
-A step of N formations is: map the normalised actions to v_ref, integrate the robots
-(:func:`formation_env.robot.kernels.rk4_inplace`), then for each formation measure, run the
-planning layer, K, and (compensation / residual action layers) the control layer, J^-1,
-eq. 2, the v_d difference and the baseline compensator, and write observation, reward,
-termination and the running indexes. Every equation is the one compiled function that the
-numpy APIs use too (:mod:`formation_env.geometry.kernels`, :mod:`formation_env.planning.kernels`,
-:mod:`formation_env.control.kernels`); this module only wires them and holds the RL-specific parts
+A step of N formations runs the layers of the paper's Fig. 1 in order, one small stage each
+over all its formations: ``_apply_action``, ``_integrate``, ``_measure``, ``_plan``,
+``_control``, ``_compensate``, ``_observe``, ``_reward_done``. Every equation is the one compiled
+function that the numpy APIs use too (:mod:`formation_env.robot.kernels`,
+:mod:`formation_env.geometry.kernels`, :mod:`formation_env.planning.kernels`,
+:mod:`formation_env.control.kernels`, :mod:`formation_env.compensation.kernels`,
+:mod:`formation_env.sim.kernels`); this module wires them and holds the RL-specific parts
 (observation layout, reward). Done in Python, the same step made ~60 small numpy calls
 per step: ~300 us at N = 1.
+
+The step's inputs are named records (:class:`StepConfig`, :class:`Robots`, :class:`Plans`,
+:class:`Control`, :class:`Compensation`, :class:`Signals`, :class:`Outputs`): NamedTuples of
+arrays and scalars, which compiled code reads by name at no cost. They travel into the call
+inside one :class:`StepRecords` (a ``numba.experimental.structref``): a structref argument
+costs ~1 us per call from Python where the ~46 positional arrays it replaces cost ~3.5 us
+(numba types every argument at each call; each more structref argument costs ~1 us more,
+hence one), and its constructor is compiled once and cached like the kernels
+(:func:`make_step_records`; numba's own compiles afresh in every process). Inside, the step
+takes the records out of the structref once, and each stage reads the fields it needs once,
+at its top, before its loop over the formations: a field read (of a structref or a
+NamedTuple) inside that loop costs reference counting per formation and read (the step
+took ~1.7x as long at N = 4096 with the stages called per formation).
+
+A record holds the caller's arrays themselves (the step writes into them in place): each
+must already have the record's dtype, dimensions, and be C-contiguous and writeable
+(:func:`checked` says which field is not; a silent copy would leave the caller reading
+arrays the step never writes, and another layout would compile the step again).
 
 ``formation_env.control.kernels`` is imported here (the env runs the baseline layers for the
 compensation and residual action layers); this module is itself imported lazily by the core.
@@ -17,13 +35,30 @@ compensation and residual action layers); this module is itself imported lazily 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
+from numba import types
+from numba.experimental import structref
 
 from formation_env._jit import inline, jit
-from formation_env.compensation.kernels import compensate, saturation
+from formation_env.compensation.kernels import NONE, compensate, saturation
 from formation_env.control.kernels import control_law, differentiate, formation_error, robot_velocities
-from formation_env.envs.constants import RESIDUAL, VELOCITY
+from formation_env.envs.constants import (
+    OBS_OWN_ERROR,
+    OBS_PATH_HEADING,
+    OBS_PREV_ACTION,
+    OBS_Q_DES_DOT,
+    OBS_Q_ERR,
+    OBS_ROBOT_ID,
+    OBS_V_D,
+    OBS_V_D_DOT,
+    OBS_V_ERR,
+    OBS_V_REF_BASE,
+    OBS_VELOCITY,
+    RESIDUAL,
+    VELOCITY,
+)
 from formation_env.geometry.kernels import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env.planning.kernels import path_pose, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
@@ -31,17 +66,8 @@ from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
 from formation_env.sim.constants import STREAM_NOISE
 from formation_env.sim.kernels import box_muller_row, uniform_row, ziggurat_row
 
-# layout of the float64 configuration vector ``cfg`` (built by FormationCore)
-DT, W_POSE, W_SHAPE, W_VELOCITY, W_EFFORT, W_FAILURE = 0, 1, 2, 3, 4, 5
-COLLISION, DIVERGENCE, MAX_CYCLES, LAYER, SUBSTEPS, OBS_CLIP = 6, 7, 8, 9, 10, 11
-# observation scales are stored as their reciprocals (a multiply, not a divide, per entry)
-RES_SCALE, INV_V_MAX, INV_ACC_SCALE = 12, 14, 16  # pairs [u, w]
-INV_ERR_SCALE, INV_QDOT_SCALE = 18, 24  # six each
-# sensor noise: HAS_NOISE (0: none, 1: Box-Muller, 2: ziggurat, rng.NOISE_METHODS' order
-# + 1), then the five stds [x, y, psi, u, w] from NOISE_STD on
-HAS_NOISE, NOISE_STD = 30, 31
-CFG_SIZE = 36
-NOISE_BOX_MULLER, NOISE_ZIGGURAT = 1, 2
+#: StepConfig.noise: none, or how the normals are drawn (rng.NOISE_METHODS' order + 1)
+NO_NOISE, NOISE_BOX_MULLER, NOISE_ZIGGURAT = 0, 1, 2
 #: normals of the sensor noise per formation (3 robots x [x, y, psi, u, w])
 NOISE_LANES = 15
 
@@ -49,14 +75,496 @@ NOISE_LANES = 15
 OK, PATH_STOPPED = 0, 2
 
 
+# ---------------------------------------------------------------------- the records
+class StepConfig(NamedTuple):
+    """The step's constants (FormationCore's configuration, rebuilt when it changes)."""
+
+    dt: float  # Ts [s]
+    w_pose: float  # reward weights (RewardWeights)
+    w_shape: float
+    w_velocity: float
+    w_effort: float
+    w_failure: float
+    collision: float  # [m] two robots closer end the episode
+    divergence: float  # ||q_err_P|| + ||q_err_S|| above this ends it
+    max_cycles: int  # steps before truncation
+    layer: int  # the action layer's code (envs.constants: VELOCITY, COMPENSATION, RESIDUAL)
+    substeps: int  # RK4 substeps per Ts
+    obs_clip: float  # clipped observation entries lie in +- this
+    noise: int  # NO_NOISE, NOISE_BOX_MULLER or NOISE_ZIGGURAT
+    residual_scale: np.ndarray  # (2,) [m/s, rad/s] residual at |a| = 1
+    # observation scales, as reciprocals (a multiply, not a divide, per entry)
+    inv_v_max: np.ndarray  # (2,) [u, w]
+    inv_acc_scale: np.ndarray  # (2,) [u, w]
+    inv_err_scale: np.ndarray  # (6,) q_err
+    inv_qdot_scale: np.ndarray  # (6,) q_des_dot
+    noise_std: np.ndarray  # (5,) sensor noise std [x, y, psi, u, w]
+
+
+class Robots(NamedTuple):
+    """The robot layer: the simulator's arrays (BatchSimulator), updated in place."""
+
+    state: np.ndarray  # (5, N, 3) x, y, psi, u, w
+    trig: np.ndarray  # (2, N, 3) scratch: cos, sin of the headings from the integrator
+    steps: np.ndarray  # (N,) int64 steps since reset
+    ref_max: np.ndarray  # (N, 3, 2) v_ref clip [u, w]
+    delta: np.ndarray  # (N, 3, 2) additive uncertainty of eq. 8
+    coef: np.ndarray  # (N, 3, 6) the dynamics' coefficients from theta
+    a: np.ndarray  # (N, 3) point-of-interest offsets [m]
+    limits: np.ndarray  # (4,) [u_max, w_max, du_max, dw_max]
+    seeds: np.ndarray  # (N,) uint64 formation seeds (the sensor noise's keys)
+    episodes: np.ndarray  # (N,) uint64 episode counters
+    theta: np.ndarray  # (N, 3, 6) true theta (a payload event scales it)
+    payload_at: np.ndarray  # (N,) int64 step of the payload event (-1: none)
+    payload_factor: np.ndarray  # (N,) its factor
+
+
+class Plans(NamedTuple):
+    """The planning layer: PlanTable.arrays, in its order."""
+
+    offset: np.ndarray  # (N, 2) path offset
+    velocity: np.ndarray  # (N, 2)
+    terms: np.ndarray  # (3, N, 2, K) amplitude, frequency, phase
+    times: np.ndarray  # (N, M) shape switch times
+    shapes: np.ndarray  # (N, M + 1, 3)
+    transition: np.ndarray  # (N,)
+    tables: np.ndarray  # (U, R, 12) trajectory tables [q_des, q_des_dot] per row
+    index: np.ndarray  # (N, 2) int64 [table slot (-1: analytic), its K]
+
+
+class Control(NamedTuple):
+    """The control layer (eq. 6, v_d differencing); zero-size arrays for the velocity layer."""
+
+    kappa: np.ndarray  # (6,)
+    saturation: np.ndarray  # (6,) inf: none
+    rate_clip: np.ndarray  # (2,) bound on |v_d_dot|
+    prev_v_d: np.ndarray  # (N, 3, 2) the last v_d (NaN after a reset)
+
+
+class Compensation(NamedTuple):
+    """The compensator under the residual (Compensator.kernel_args(), in its order); kind
+    NONE and zero-size arrays for the other layers."""
+
+    kind: int  # compensation.kernels NONE, FIXED, ADAPTIVE
+    theta: np.ndarray  # (N, 3, 6) theta^, adapted in place
+    bounds: np.ndarray  # (N, 2, 3, 6) projection set
+    adapt: np.ndarray  # (12,) gamma, gamma Gamma
+    gains: np.ndarray  # (4,) T(v_err) gains
+
+
+class Signals(NamedTuple):
+    """The layers' signals at the last observation (FormationCore.signals)."""
+
+    pose: np.ndarray  # (N, 3, 3) measured [x, y, psi]
+    velocity: np.ndarray  # (N, 3, 2) measured [u, w]
+    q: np.ndarray  # (N, 6)
+    q_des: np.ndarray  # (N, 6)
+    q_des_dot: np.ndarray  # (N, 6)
+    q_err: np.ndarray  # (N, 6)
+    v_d: np.ndarray  # (N, 3, 2)
+    v_d_dot: np.ndarray  # (N, 3, 2)
+    v_err: np.ndarray  # (N, 3, 2)
+    v_ref_base: np.ndarray  # (N, 3, 2) the compensator's v_ref under the residual
+    v_ref: np.ndarray  # (N, 3, 2) sent to the robots in the last step
+    prev_action: np.ndarray  # (N, 3, 2) the last (clipped) action
+
+
+class Outputs(NamedTuple):
+    """What a step returns besides the observation (written each step; the running
+    indexes accumulate over the episode)."""
+
+    reward: np.ndarray  # (N, 3)
+    terminated: np.ndarray  # (N,) bool: collision or diverged
+    truncated: np.ndarray  # (N,) bool: max_cycles reached and not terminated
+    collision: np.ndarray  # (N,) bool
+    diverged: np.ndarray  # (N,) bool: non-finite state, error above divergence, degenerate
+    degenerate: np.ndarray  # (N,) bool: the measured triangle is degenerate
+    iae_p: np.ndarray  # (N,) sum Ts ||e_P||
+    iae_s: np.ndarray  # (N,) sum Ts ||e_S||
+    itae_p: np.ndarray  # (N,) sum t Ts ||e_P||
+    itae_s: np.ndarray  # (N,) sum t Ts ||e_S||
+    sse_p: np.ndarray  # (N,) sum Ts ||e_P||^2
+    sse_s: np.ndarray  # (N,) sum Ts ||e_S||^2
+    effort: np.ndarray  # (N,) sum Ts mean_i ||v_ref_i||^2
+
+
+class _Work(NamedTuple):
+    """What the stages of one call hand each other, row n - lo for formation n."""
+
+    finite: np.ndarray  # (m,) bool: the state was finite (else zeroed: the episode ends)
+    cpsi: np.ndarray  # (m, 3) cos of the measured headings
+    spsi: np.ndarray  # (m, 3) sin
+    q_trig: np.ndarray  # (m, 4) the trig terms of J^-1 at the measured q (forward_trig)
+    c_des: np.ndarray  # (m,) cos psiFd of the plan
+    s_des: np.ndarray  # (m,) sin psiFd
+
+
+#: each record's array fields: (dtype, ndim); the other fields are float or int scalars
+_ARRAYS = {
+    StepConfig: dict.fromkeys(("residual_scale", "inv_v_max", "inv_acc_scale", "inv_err_scale",
+                               "inv_qdot_scale", "noise_std"), ("float64", 1)),
+    Robots: {"state": ("float64", 3), "trig": ("float64", 3), "steps": ("int64", 1),
+             "ref_max": ("float64", 3), "delta": ("float64", 3), "coef": ("float64", 3),
+             "a": ("float64", 2), "limits": ("float64", 1), "seeds": ("uint64", 1),
+             "episodes": ("uint64", 1), "theta": ("float64", 3), "payload_at": ("int64", 1),
+             "payload_factor": ("float64", 1)},
+    Plans: {"offset": ("float64", 2), "velocity": ("float64", 2), "terms": ("float64", 4),
+            "times": ("float64", 2), "shapes": ("float64", 3), "transition": ("float64", 1),
+            "tables": ("float64", 3), "index": ("int64", 2)},
+    Control: {"kappa": ("float64", 1), "saturation": ("float64", 1), "rate_clip": ("float64", 1),
+              "prev_v_d": ("float64", 3)},
+    Compensation: {"theta": ("float64", 3), "bounds": ("float64", 4), "adapt": ("float64", 1),
+                   "gains": ("float64", 1)},
+    Signals: {**dict.fromkeys(("pose", "velocity", "v_d", "v_d_dot", "v_err", "v_ref_base", "v_ref",
+                               "prev_action"), ("float64", 3)),
+              **dict.fromkeys(("q", "q_des", "q_des_dot", "q_err"), ("float64", 2))},
+    Outputs: {"reward": ("float64", 2),
+              **dict.fromkeys(("terminated", "truncated", "collision", "diverged", "degenerate"),
+                              ("bool", 1)),
+              **dict.fromkeys(("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort"),
+                              ("float64", 1))},
+}
+_INTS = {"max_cycles", "layer", "substeps", "noise", "kind"}
+
+
+def checked(record: NamedTuple) -> NamedTuple:
+    """``record`` with its scalars as Python float / int; TypeError naming the first array
+    field that has not the record's dtype and dimensions or is not C-contiguous and
+    writeable (the step writes into the arrays themselves: no conversion, no copy)."""
+    arrays = _ARRAYS[type(record)]
+    values = []
+    for name, value in zip(record._fields, record, strict=True):
+        if name in arrays:
+            dtype, ndim = arrays[name]
+            if not (isinstance(value, np.ndarray) and value.dtype == np.dtype(dtype) and value.ndim == ndim
+                    and value.flags.c_contiguous and value.flags.writeable):
+                got = (f"{value.dtype} {value.ndim}-d, C-contiguous {value.flags.c_contiguous}, writeable "
+                       f"{value.flags.writeable}" if isinstance(value, np.ndarray) else type(value).__name__)
+                raise TypeError(f"{type(record).__name__}.{name} must be a C-contiguous writeable {dtype} "
+                                f"array of {ndim} dimensions, got {got}")
+        elif name in _INTS:
+            value = int(value)
+        else:
+            value = float(value)
+        values.append(value)
+    return type(record)(*values)
+
+
+@structref.register
+class StepRecordsType(types.StructRef):
+    """numba's type of :class:`StepRecords` (fields typed as given, never as literals)."""
+
+    def preprocess_fields(self, fields):  # pragma: no cover - numba's typing
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class StepRecords(structref.StructRefProxy):
+    """The step's records in one structref (the kernel's argument): StepRecords(config,
+    robots, plans, control, compensation, signals, outputs), each checked (:func:`checked`).
+    Read back from Python as attributes (the records given, no compiled call). Immutable:
+    build a new one when a record changes (~0.2 ms: the checks and numba's typing of the records)."""
+
+    def __new__(cls, config: StepConfig, robots: Robots, plans: Plans, control: Control,
+                compensation: Compensation, signals: Signals, outputs: Outputs) -> StepRecords:
+        parts = tuple(checked(r) for r in (config, robots, plans, control, compensation, signals, outputs))
+        for part, kind in zip(parts, _PARTS, strict=True):
+            if type(part) is not kind:
+                raise TypeError(f"StepRecords: expected a {kind.__name__}, got {type(part).__name__}")
+        self = make_step_records(*parts)  # cached: numba's default constructor compiles in every process
+        self._parts = parts
+        return self
+
+    config = property(lambda self: self._parts[0], doc="StepConfig")
+    robots = property(lambda self: self._parts[1], doc="Robots")
+    plans = property(lambda self: self._parts[2], doc="Plans")
+    control = property(lambda self: self._parts[3], doc="Control")
+    compensation = property(lambda self: self._parts[4], doc="Compensation")
+    signals = property(lambda self: self._parts[5], doc="Signals")
+    outputs = property(lambda self: self._parts[6], doc="Outputs")
+
+    def __reduce__(self):  # a structref cannot be pickled; its records can
+        return StepRecords, self._parts
+
+
+_PARTS = (StepConfig, Robots, Plans, Control, Compensation, Signals, Outputs)
+structref.define_proxy(StepRecords, StepRecordsType,
+                       ["config", "robots", "plans", "control", "compensation", "signals", "outputs"])
+
+
+@jit
+def make_step_records(config, robots, plans, control, compensation, signals, outputs):  # pragma: no cover
+    """The StepRecords structref (compiled once and cached, unlike numba's own constructor)."""
+    return StepRecords(config, robots, plans, control, compensation, signals, outputs)
+
+
+def no_control() -> Control:
+    """The Control record of the velocity layer (never read: zero-size arrays)."""
+    return Control(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 3, 2)))
+
+
+def no_compensation() -> Compensation:
+    """The Compensation record of the layers without a compensator (never read)."""
+    return Compensation(NONE, np.zeros((0, 3, 6)), np.zeros((0, 2, 3, 6)), np.zeros(0), np.zeros(0))
+
+
+# ---------------------------------------------------------------------- the stages
+# Each stage runs over formations lo..hi - 1 (those observed: all when stepping, else the
+# active ones) and reads its records' fields once, at its top (see the module docstring).
+# Formations share nothing that is written, so running a stage for all of them before the
+# next gives each formation the same operations in the same order as one at a time.
 @inline
 def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
     obs[n, i, k] = min(max(value, -clip), clip)
 
 
+@inline
+def _apply_action(lo, hi, action, cfg, robots, sig):  # pragma: no cover - compiled
+    """Payload events due (theta and coef, before the integration, as
+    BatchSimulator.apply_events does), then v_ref from the normalised actions: clipped to
+    [-1, 1], scaled (or added to v_ref_base: residual), clipped to +-ref_max."""
+    steps, ref_max, theta, coef = robots.steps, robots.ref_max, robots.theta, robots.coef
+    payload_at, payload_factor = robots.payload_at, robots.payload_factor
+    v_base, v_ref, prev_a = sig.v_ref_base, sig.v_ref, sig.prev_action
+    residual, scale = cfg.layer == RESIDUAL, cfg.residual_scale
+    for n in range(lo, hi):
+        if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
+            f = payload_factor[n]
+            for i in range(3):
+                for j in PAYLOAD_THETA:
+                    theta[n, i, j] *= f
+                coefficients_row(theta[n, i], coef[n, i])
+        for i in range(3):
+            for j in range(2):
+                u = min(max(action[n, i, j], -1.0), 1.0)
+                if residual:
+                    r = v_base[n, i, j] + u * scale[j]
+                else:
+                    r = u * ref_max[n, i, j]
+                v_ref[n, i, j] = min(max(r, -ref_max[n, i, j]), ref_max[n, i, j])
+                prev_a[n, i, j] = u
+
+
+@inline
+def _integrate(lo, hi, cfg, robots, sig):  # pragma: no cover - compiled
+    """The robot layer: RK4 over Ts for the robots of formations lo..hi - 1 (leaving the
+    headings' cos, sin in robots.trig), then the step counters."""
+    m = robots.state.shape[1] * 3
+    rk4_range(robots.state.reshape(5, m), sig.v_ref.reshape(m, 2), robots.ref_max.reshape(m, 2),
+              robots.delta.reshape(m, 2), robots.coef.reshape(m, 6), robots.a.reshape(m), cfg.dt,
+              cfg.substeps, robots.limits, robots.trig.reshape(2, m), 3 * lo, 3 * hi)
+    steps = robots.steps
+    for n in range(lo, hi):
+        steps[n] += 1
+
+
+@inline
+def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no cover - compiled
+    """Sensors and the measured formation: pose and velocity with the sensor noise drawn
+    from (seed, episode, step) on STREAM_NOISE (BatchSimulator.measurement_noise's numbers
+    to the bit), q (eqs. 3-5), the trig terms of J^-1 and the degenerate flag. A non-finite
+    state (an unstable loop without limits) is zeroed first: the episode ends."""
+    state, trig, steps = robots.state, robots.trig, robots.steps
+    seeds, episodes = robots.seeds, robots.episodes
+    pose, vel, q, degen = sig.pose, sig.velocity, sig.q, out.degenerate
+    finite, cpsi, spsi, q_trig = w.finite, w.cpsi, w.spsi, w.q_trig
+    noise, std = cfg.noise, cfg.noise_std
+    uni = np.empty(2 * NOISE_LANES)
+    z = np.zeros(NOISE_LANES)  # stays 0 without noise
+    stream = np.uint64(STREAM_NOISE)
+    x = np.empty(6)
+    for n in range(lo, hi):
+        if not (stepping or active[n]):
+            continue
+        k = n - lo
+        total = 0.0  # inf or NaN anywhere makes the sum non-finite
+        for c in range(5):
+            for i in range(3):
+                total += state[c, n, i]
+        finite[k] = math.isfinite(total)
+        if not finite[k]:
+            state[:, n, :] = 0.0
+        # noise: z * std, lane 5 i + c, as measurement_noise's reshape
+        if noise == NOISE_BOX_MULLER:
+            uniform_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, uni)
+            box_muller_row(uni, z)
+        elif noise == NOISE_ZIGGURAT:
+            ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z)
+        for i in range(3):
+            for c in range(3):
+                pose[n, i, c] = state[c, n, i] + z[5 * i + c] * std[c]
+            e_psi = z[5 * i + 2] * std[2]
+            if e_psi != 0.0:
+                pose[n, i, 2] = wrap(pose[n, i, 2])
+            vel[n, i, 0] = state[3, n, i] + z[5 * i + 3] * std[3]
+            vel[n, i, 1] = state[4, n, i] + z[5 * i + 4] * std[4]
+            x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
+            if stepping and finite[k] and e_psi == 0.0:  # the integrator's: three sincos saved
+                cpsi[k, i], spsi[k, i] = trig[0, n, i], trig[1, n, i]
+            else:
+                cpsi[k, i], spsi[k, i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
+        r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])
+        q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5] = r[:6]
+        q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3] = r[6:]
+        degen[n] = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
+
+
+@inline
+def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no cover - compiled
+    """The planning layer at t = steps Ts (never drifts): q_des, q_des_dot from the
+    formation's table (row steps exactly) or its path and shape schedule. Returns OK or
+    PATH_STOPPED (a path that cannot continue)."""
+    offset, velocity, terms, times, shapes, transition, table, index = plans
+    amp, freq, phase = terms[0], terms[1], terms[2]
+    steps, q_des, q_des_dot, dt = robots.steps, sig.q_des, sig.q_des_dot, cfg.dt
+    c_out, s_out = w.c_des, w.s_des
+    code = OK
+    for n in range(lo, hi):
+        if not (stepping or active[n]):
+            continue
+        t = steps[n] * dt
+        if table.shape[0] != 0 and index[n, 0] >= 0:  # zero-size tables: only this size check
+            ok = True
+            c_des, s_des = table_point(table, index[n, 0], index[n, 1], float(steps[n]), q_des, q_des_dot, n)
+        else:  # (branching here, not in an inline helper, is free: see table_point)
+            ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
+            shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
+        c_out[n - lo], s_out[n - lo] = c_des, s_des
+        if not ok:
+            code = PATH_STOPPED
+    return code
+
+
+@inline
+def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no cover - compiled
+    """The formation error, then (compensation and residual layers) the control layer:
+    eq. 6, J^-1 and K_r^-1 (eq. 2) to v_d, its backward difference v_d_dot, v_err = v_d - v."""
+    q, q_des, q_des_dot, q_err, vel = sig.q, sig.q_des, sig.q_des_dot, sig.q_err, sig.velocity
+    v_d, v_d_dot, v_err = sig.v_d, sig.v_d_dot, sig.v_err
+    kappa, sat, rate_clip, prev_vd = ctrl
+    a, dt, layer, cpsi, spsi, q_trig = robots.a, cfg.dt, cfg.layer, w.cpsi, w.spsi, w.q_trig
+    q_dot_ref = np.empty(6)
+    for n in range(lo, hi):
+        if not (stepping or active[n]):
+            continue
+        formation_error(q_des[n], q[n], q_err[n])
+        if layer != VELOCITY:
+            k = n - lo
+            control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
+            robot_velocities(q[n], (q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3]), q_dot_ref,
+                             cpsi[k], spsi[k], a[n], v_d[n])
+            differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
+            for i in range(3):
+                for j in range(2):
+                    v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
+
+
+@inline
+def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover - compiled
+    """The compensation layer under the residual (eqs. 9-10, theta^ adapted in place):
+    v_ref_base, which the next step's action is added to."""
+    if cfg.layer == RESIDUAL:
+        kind, theta, bounds, adapt, gains = comp
+        v_d, v_d_dot, vel, v_base, dt = sig.v_d, sig.v_d_dot, sig.velocity, sig.v_ref_base, cfg.dt
+        sat = np.empty((3, 2))
+        for n in range(lo, hi):
+            if stepping or active[n]:
+                saturation(v_d[n], vel[n], gains, sat)
+                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat, dt, v_base[n])
+
+
+@inline
+def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no cover - compiled
+    """The observation rows at the offsets of :data:`formation_env.envs.constants.OBS_FIELDS`
+    (the layout: :mod:`formation_env.envs.observation`)."""
+    clip, layer = cfg.obs_clip, cfg.layer
+    inv_v_max, inv_acc = cfg.inv_v_max, cfg.inv_acc_scale
+    inv_err, inv_qdot = cfg.inv_err_scale, cfg.inv_qdot_scale
+    q_des, q_err, q_des_dot, pose, vel = sig.q_des, sig.q_err, sig.q_des_dot, sig.pose, sig.velocity
+    prev_a, v_d, v_d_dot, v_err, v_base = sig.prev_action, sig.v_d, sig.v_d_dot, sig.v_err, sig.v_ref_base
+    ref_max, cpsi, spsi, c_plan, s_plan = robots.ref_max, w.cpsi, w.spsi, w.c_des, w.s_des
+    for n in range(lo, hi):
+        if not (stepping or active[n]):
+            continue
+        k = n - lo
+        c_des, s_des = c_plan[k], s_plan[k]
+        xd = inverse_cs(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 3], q_des[n, 4], q_des[n, 5])
+        # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
+        c_path, s_path = s_des, c_des
+        for i in range(3):
+            for j in range(6):
+                _put(obs, n, i, OBS_Q_ERR + j, q_err[n, j] * inv_err[j], clip)
+                _put(obs, n, i, OBS_Q_DES_DOT + j, q_des_dot[n, j] * inv_qdot[j], clip)
+            dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
+            _put(obs, n, i, OBS_OWN_ERROR, cpsi[k, i] * dx + spsi[k, i] * dy, clip)  # own position error,
+            _put(obs, n, i, OBS_OWN_ERROR + 1, -spsi[k, i] * dx + cpsi[k, i] * dy, clip)  # robot frame
+            # sin, cos of (path heading - own heading), by the difference formulas
+            obs[n, i, OBS_PATH_HEADING] = s_path * cpsi[k, i] - c_path * spsi[k, i]
+            obs[n, i, OBS_PATH_HEADING + 1] = c_path * cpsi[k, i] + s_path * spsi[k, i]
+            for j in range(2):
+                _put(obs, n, i, OBS_VELOCITY + j, vel[n, i, j] * inv_v_max[j], clip)
+                obs[n, i, OBS_PREV_ACTION + j] = prev_a[n, i, j]
+            for j in range(3):
+                obs[n, i, OBS_ROBOT_ID + j] = 1.0 if i == j else 0.0
+            if layer != VELOCITY:
+                for j in range(2):
+                    _put(obs, n, i, OBS_V_D + j, v_d[n, i, j] * inv_v_max[j], clip)
+                    _put(obs, n, i, OBS_V_D_DOT + j, v_d_dot[n, i, j] * inv_acc[j], clip)
+                    _put(obs, n, i, OBS_V_ERR + j, v_err[n, i, j] * inv_v_max[j], clip)
+            if layer == RESIDUAL:
+                for j in range(2):
+                    _put(obs, n, i, OBS_V_REF_BASE + j, v_base[n, i, j] / ref_max[n, i, j], clip)
+
+
+@inline
+def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compiled
+    """After a step: reward (RewardWeights), episode end (collision, divergence,
+    truncation) and the running indexes."""
+    state, steps, finite = robots.state, robots.steps, w.finite
+    q_err, prev_a, v_ref, v_err = sig.q_err, sig.prev_action, sig.v_ref, sig.v_err
+    dt, layer, max_cycles = cfg.dt, cfg.layer, cfg.max_cycles
+    collision_d, divergence = cfg.collision, cfg.divergence
+    w_pose, w_shape, w_velocity, w_effort, w_failure = (cfg.w_pose, cfg.w_shape, cfg.w_velocity, cfg.w_effort,
+                                                        cfg.w_failure)
+    reward, terminated_out, truncated, collided, diverged_out = (out.reward, out.terminated, out.truncated,
+                                                                 out.collision, out.diverged)
+    degen, iae_p, iae_s, itae_p, itae_s = out.degenerate, out.iae_p, out.iae_s, out.itae_p, out.itae_s
+    sse_p, sse_s, effort_sum = out.sse_p, out.sse_s, out.effort
+    for n in range(lo, hi):
+        t = steps[n] * dt
+        e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
+        e_s = math.sqrt(q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2)
+        d2_min = math.inf  # squared: no square roots
+        for i in range(3):
+            k = (i + 1) % 3
+            dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
+            d2_min = min(d2_min, dx * dx + dy * dy)
+        collision = d2_min < collision_d * collision_d
+        diverged = (not finite[n - lo]) or e_p + e_s > divergence or degen[n]
+        terminated = collision or diverged
+        terminated_out[n] = terminated
+        truncated[n] = steps[n] >= max_cycles and not terminated
+        collided[n] = collision
+        diverged_out[n] = diverged
+        effort = 0.0
+        for i in range(3):
+            cost = w_pose * e_p + w_shape * e_s
+            cost += w_effort * (prev_a[n, i, 0] ** 2 + prev_a[n, i, 1] ** 2)
+            if layer != VELOCITY:
+                cost += w_velocity * norm2(v_err[n, i, 0], v_err[n, i, 1])
+            reward[n, i] = -dt * cost - (w_failure if terminated else 0.0)
+            effort += v_ref[n, i, 0] ** 2 + v_ref[n, i, 1] ** 2
+        iae_p[n] += dt * e_p
+        iae_s[n] += dt * e_s
+        itae_p[n] += dt * t * e_p
+        itae_s[n] += dt * t * e_s
+        sse_p[n] += dt * (e_p * e_p)
+        sse_s[n] += dt * (e_s * e_s)
+        effort_sum[n] += dt * (effort / 3.0)
+
+
+# ---------------------------------------------------------------------- the step
 @jit(nogil=True)  # num_threads > 1 runs it on several threads at once
-def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, coef, a, limits, episode,
-             plan, ctrl, comp, buf, obs, reward, flags, stats, lo, hi):  # pragma: no cover - compiled
+def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations,
     for formations lo..hi - 1 only (the others untouched).
 
@@ -69,198 +577,26 @@ def env_step(stepping, active, action, cfg, state, trig, steps, ref_max, delta, 
         stepping: advance every formation by Ts first (else only observe ``active`` ones).
         active: (N,) bool, formations to observe when not stepping.
         action: (N, 3, 2) normalised actions (read when stepping).
-        cfg: (CFG_SIZE,) configuration, see the layout constants.
-        state, steps, ref_max, delta, coef, a, limits: the simulator's arrays (5, N, 3),
-            (N,) int64 steps since reset, (N, 3, 2), (N, 3, 2), (N, 3, 6), (N, 3), (4,).
-        trig: (2, N, 3) scratch: cos, sin of the headings from the integrator (saves three
-            sincos per formation when the heading is measured without noise).
-        episode: the simulator's per-formation bookkeeping (seed (N,) uint64, episode (N,)
-            uint64, theta (N, 3, 6), payload_at (N,) int64, payload_factor (N,)). Stepping
-            applies the payload events due (theta and coef of those formations, before the
-            integration, as BatchSimulator.apply_events does); the sensor noise of a
-            measured formation is drawn here, from its (seed, episode, step) on
-            STREAM_NOISE, the numbers of ``BatchSimulator.measurement_noise`` to the bit
-            (same compiled hash, Box-Muller or ziggurat), only for the formations
-            measured and only if cfg[HAS_NOISE].
-        plan: (offset, velocity, [amplitude, frequency, phase], times, shapes, transition,
-            tables, index) (``PlanTable.arrays``): a tabulated formation (index[n, 0] >= 0)
-            reads row min(steps, K) of its table (after its end the last row holds with
-            zero rate), the others evaluate their path and shape schedule at steps Ts.
-        ctrl: (kappa (6,), saturation (6,), v_d_dot clip (2,), prev v_d (N, 3, 2)).
-        comp: (kind, theta^ (N, 3, 6), bounds (N, 2, 3, 6), adapt (12,), gains (4,)).
-        buf: named (N, ...) signal buffers written here: pose (N, 3, 3), velocity (N, 3, 2),
-            q, q_des, q_des_dot, q_err (N, 6), v_d, v_d_dot, v_err, v_ref_base, v_ref,
-            prev_action (N, 3, 2).
-        obs: (N, 3, D) float32 output; reward: (N, 3) output.
-        flags: (N, 5) bool output [terminated, truncated, collision, diverged, degenerate].
-        stats: (N, 7) running [IAE_P, IAE_S, ITAE_P, ITAE_S, SSE_P, SSE_S, effort].
+        obs: (N, 3, D) float32 output (a new array each step: an argument, not a record).
+        records: :class:`StepRecords`, read and written in place.
         lo, hi: the formations this call handles.
     Returns:
         OK or PATH_STOPPED.
     """
-    n_form = state.shape[1]
-    lo, hi = max(lo, 0), min(hi, n_form)
-    dt = cfg[DT]
-    layer = int(cfg[LAYER])
-    clip = cfg[OBS_CLIP]
-    pose, vel, q, q_des, q_des_dot, q_err, v_d, v_d_dot, v_err, v_base, v_ref, prev_a = buf
-    offset, velocity, terms, times, shapes, transition, table, index = plan
-    amp, freq, phase = terms[0], terms[1], terms[2]
-    kappa, sat, rate_clip, prev_vd = ctrl
-    kind, theta, bounds, adapt, gains = comp
-    seeds, episodes, true_theta, payload_at, payload_factor = episode
+    cfg, robots, plans = records.config, records.robots, records.plans
+    ctrl, comp, sig, out = records.control, records.compensation, records.signals, records.outputs
+    lo, hi = max(lo, 0), min(hi, robots.state.shape[1])
+    m = max(hi - lo, 0)
+    w = _Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
+              np.empty(m))
     if stepping:  # the caller has checked that every action is finite
-        for n in range(lo, hi):
-            if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
-                f = payload_factor[n]
-                for i in range(3):
-                    for j in PAYLOAD_THETA:
-                        true_theta[n, i, j] *= f
-                    coefficients_row(true_theta[n, i], coef[n, i])
-            for i in range(3):
-                for j in range(2):
-                    u = min(max(action[n, i, j], -1.0), 1.0)
-                    if layer == RESIDUAL:
-                        r = v_base[n, i, j] + u * cfg[RES_SCALE + j]
-                    else:
-                        r = u * ref_max[n, i, j]
-                    v_ref[n, i, j] = min(max(r, -ref_max[n, i, j]), ref_max[n, i, j])
-                    prev_a[n, i, j] = u
-        m = n_form * 3
-        rk4_range(state.reshape(5, m), v_ref.reshape(m, 2), ref_max.reshape(m, 2),
-                  delta.reshape(m, 2), coef.reshape(m, 6), a.reshape(m), dt, int(cfg[SUBSTEPS]), limits,
-                  trig.reshape(2, m), 3 * lo, 3 * hi)
-    code = OK
-    noise_method = int(cfg[HAS_NOISE])
-    uni = np.empty(2 * NOISE_LANES)
-    z = np.zeros(NOISE_LANES)  # stays 0 without noise
-    std = cfg[NOISE_STD:NOISE_STD + 5]
-    stream = np.uint64(STREAM_NOISE)
-    x = np.empty(6)
-    cpsi = np.empty(3)
-    spsi = np.empty(3)
-    q_dot_ref = np.empty(6)
-    for n in range(lo, hi):
-        if stepping:
-            steps[n] += 1
-        elif not active[n]:
-            continue
-        # a non-finite state (an unstable loop without limits) is zeroed: the episode ends
-        total = 0.0  # inf or NaN anywhere makes the sum non-finite
-        for c in range(5):
-            for i in range(3):
-                total += state[c, n, i]
-        finite = math.isfinite(total)
-        if not finite:
-            state[:, n, :] = 0.0
-        # measurement (noise: z * std, lane 5 i + c, as measurement_noise's reshape)
-        if noise_method == NOISE_BOX_MULLER:
-            uniform_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, uni)
-            box_muller_row(uni, z)
-        elif noise_method == NOISE_ZIGGURAT:
-            ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z)
-        for i in range(3):
-            for c in range(3):
-                pose[n, i, c] = state[c, n, i] + z[5 * i + c] * std[c]
-            e_psi = z[5 * i + 2] * std[2]
-            if e_psi != 0.0:
-                pose[n, i, 2] = wrap(pose[n, i, 2])
-            vel[n, i, 0] = state[3, n, i] + z[5 * i + 3] * std[3]
-            vel[n, i, 1] = state[4, n, i] + z[5 * i + 4] * std[4]
-            x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
-            if stepping and finite and e_psi == 0.0:
-                cpsi[i], spsi[i] = trig[0, n, i], trig[1, n, i]
-            else:
-                cpsi[i], spsi[i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
-        r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])
-        q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5] = r[:6]
-        degen = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
-        # planning layer at t = steps Ts (never drifts); a table reads row steps exactly
-        t = steps[n] * dt
-        if table.shape[0] != 0 and index[n, 0] >= 0:  # zero-size tables: only this size check
-            ok = True
-            c_des, s_des = table_point(table, index[n, 0], index[n, 1], float(steps[n]), q_des, q_des_dot, n)
-        else:  # (branching here, not in an inline helper, is free: see table_point)
-            ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
-            shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
-        if not ok:
-            code = PATH_STOPPED
-        formation_error(q_des[n], q[n], q_err[n])
-        if layer != VELOCITY:  # control layer, conversion, compensation (the baseline's)
-            control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
-            robot_velocities(q[n], r[6:], q_dot_ref, cpsi, spsi, a[n], v_d[n])
-            differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
-            for i in range(3):
-                for j in range(2):
-                    v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
-        # observation (layout: the PettingZoo env's docstring)
-        xd = inverse_cs(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 3], q_des[n, 4], q_des[n, 5])
-        # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
-        c_path, s_path = s_des, c_des
-        for i in range(3):
-            for j in range(6):
-                _put(obs, n, i, j, q_err[n, j] * cfg[INV_ERR_SCALE + j], clip)
-                _put(obs, n, i, 6 + j, q_des_dot[n, j] * cfg[INV_QDOT_SCALE + j], clip)
-            dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
-            _put(obs, n, i, 12, cpsi[i] * dx + spsi[i] * dy, clip)  # own position error,
-            _put(obs, n, i, 13, -spsi[i] * dx + cpsi[i] * dy, clip)  # robot frame
-            # sin, cos of (path heading - own heading), by the difference formulas
-            obs[n, i, 14] = s_path * cpsi[i] - c_path * spsi[i]
-            obs[n, i, 15] = c_path * cpsi[i] + s_path * spsi[i]
-            for j in range(2):
-                _put(obs, n, i, 16 + j, vel[n, i, j] * cfg[INV_V_MAX + j], clip)
-                obs[n, i, 21 + j] = prev_a[n, i, j]
-            for j in range(3):
-                obs[n, i, 18 + j] = 1.0 if i == j else 0.0
-            if layer != VELOCITY:
-                for j in range(2):
-                    _put(obs, n, i, 23 + j, v_d[n, i, j] * cfg[INV_V_MAX + j], clip)
-                    _put(obs, n, i, 25 + j, v_d_dot[n, i, j] * cfg[INV_ACC_SCALE + j], clip)
-                    _put(obs, n, i, 27 + j, v_err[n, i, j] * cfg[INV_V_MAX + j], clip)
-        flags[n, 4] = degen
-        if not stepping:
-            continue
-        # reward, episode end and running indexes
-        e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
-        e_s = math.sqrt(q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2)
-        d2_min = math.inf  # squared: no square roots
-        for i in range(3):
-            k = (i + 1) % 3
-            dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
-            d2_min = min(d2_min, dx * dx + dy * dy)
-        collision = d2_min < cfg[COLLISION] * cfg[COLLISION]
-        diverged = (not finite) or e_p + e_s > cfg[DIVERGENCE] or degen
-        terminated = collision or diverged
-        flags[n, 0] = terminated
-        flags[n, 1] = steps[n] >= cfg[MAX_CYCLES] and not terminated
-        flags[n, 2] = collision
-        flags[n, 3] = diverged
-        effort = 0.0
-        for i in range(3):
-            cost = cfg[W_POSE] * e_p + cfg[W_SHAPE] * e_s
-            cost += cfg[W_EFFORT] * (prev_a[n, i, 0] ** 2 + prev_a[n, i, 1] ** 2)
-            if layer != VELOCITY:
-                cost += cfg[W_VELOCITY] * norm2(v_err[n, i, 0], v_err[n, i, 1])
-            reward[n, i] = -dt * cost - (cfg[W_FAILURE] if terminated else 0.0)
-            effort += v_ref[n, i, 0] ** 2 + v_ref[n, i, 1] ** 2
-        stats[n, 0] += dt * e_p
-        stats[n, 1] += dt * e_s
-        stats[n, 2] += dt * t * e_p
-        stats[n, 3] += dt * t * e_s
-        stats[n, 4] += dt * (e_p * e_p)
-        stats[n, 5] += dt * (e_s * e_s)
-        stats[n, 6] += dt * (effort / 3.0)
-    if layer == RESIDUAL:  # the baseline compensator under the residual, in two passes
-        sat = np.empty((max(hi - lo, 0), 3, 2))
-        for n in range(lo, hi):
-            if stepping or active[n]:
-                saturation(v_d[n], vel[n], gains, sat[n - lo])
-        for n in range(lo, hi):
-            if stepping or active[n]:
-                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat[n - lo], dt,
-                           v_base[n])
-                for i in range(3):
-                    for j in range(2):
-                        _put(obs, n, i, 29 + j, v_base[n, i, j] / ref_max[n, i, j], clip)
+        _apply_action(lo, hi, action, cfg, robots, sig)
+        _integrate(lo, hi, cfg, robots, sig)
+    _measure(lo, hi, stepping, active, cfg, robots, sig, out, w)
+    code = _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w)
+    _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w)
+    _compensate(lo, hi, stepping, active, cfg, comp, sig)
+    _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w)
+    if stepping:
+        _reward_done(lo, hi, cfg, robots, sig, out, w)
     return code
-

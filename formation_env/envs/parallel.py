@@ -130,17 +130,17 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
                               else "step() on a finished episode; call reset()")
         self.core.advance(self._gather(actions))
         core = self.core
-        self._obs = obs = core._obs[0].copy()
-        flags = core._flags[0]
-        te, tr = bool(flags[0]), bool(flags[1])
+        self._obs = obs = core.obs[0].copy()
+        out = core.outputs
+        te, tr = bool(out.terminated[0]), bool(out.truncated[0])
         agents = self.agents
         observations = dict(zip(agents, obs, strict=True))
-        rewards = dict(zip(agents, core._reward[0].tolist(), strict=True))
+        rewards = dict(zip(agents, out.reward[0].tolist(), strict=True))
         terminations = dict.fromkeys(agents, te)
         truncations = dict.fromkeys(agents, tr)
         if te or tr:
             ep = {k: float(v[0]) for k, v in core.episode_metrics().items()}
-            ep.update(collision=bool(flags[2]), diverged=bool(flags[3]))
+            ep.update(collision=bool(out.collision[0]), diverged=bool(out.diverged[0]))
             infos = {a: {"episode_metrics": ep} for a in agents}
             self.agents = []
         else:

@@ -104,10 +104,10 @@ class FormationVecEnv(VecEnv):
     def step_wait(self):
         core = self.core
         core.advance(self._actions)
-        obs = core._obs
-        term, trunc = core._flags[:, 0], core._flags[:, 1]
+        obs, out = core.obs, core.outputs
+        term, trunc = out.terminated, out.truncated
         done = term | trunc
-        rewards = core._reward.astype(np.float32).reshape(-1)
+        rewards = out.reward.astype(np.float32).reshape(-1)
         self._returns += rewards  # one vector add; per-slot Python work only for finished slots
         dones = np.repeat(done, 3)
         # Slots that did not finish share one empty dict (a fresh one per step): 3 N fresh
@@ -125,7 +125,7 @@ class FormationVecEnv(VecEnv):
             per_robot = self._returns.reshape(-1, 3)  # a view: (formation, robot)
             returns = per_robot[idx].tolist()  # the exact float32 sums, as Python floats
             per_robot[idx] = 0.0
-            lengths = core.sim._ep.step[idx].tolist()  # steps since the reset, before restart
+            lengths = core.steps[idx].tolist()  # steps since the reset, before restart
             elapsed = round(time.time() - self._t_start, 6)
             for j, k in enumerate(idx.tolist()):
                 for i in range(3):

@@ -53,15 +53,15 @@ def rk4_step(
     """Advance ``state`` in place by ``dt`` [s] with ``substeps`` classic RK4 steps.
 
     Args:
-        state: (5, N, 3) float64 C-contiguous components [x, y, psi, u, w]; psi comes back
+        state: (5, N, R) float64 C-contiguous components [x, y, psi, u, w]; psi comes back
             wrapped to [-pi, pi) (it is continuous inside the step).
-        v_ref: (N, 3, 2) references [u_ref, w_ref], held over the step.
-        ref_max: (N, 3, 2) servo limits on |u_ref|, |w_ref| (inf: none); see RobotParams.ref_max.
-        delta: (N, 3, 2) additive uncertainty Delta of eq. 8.
-        coef: (N, 3, 6) from :func:`coefficients`.
-        a: (N, 3) point-of-interest offsets [m].
+        v_ref: (N, R, 2) references [u_ref, w_ref], held over the step.
+        ref_max: (N, R, 2) servo limits on |u_ref|, |w_ref| (inf: none); see RobotParams.ref_max.
+        delta: (N, R, 2) additive uncertainty Delta of eq. 8.
+        coef: (N, R, 6) from :func:`coefficients`.
+        a: (N, R) point-of-interest offsets [m].
         limits: (4,) [u_max, w_max, du_max, dw_max] (inf disables one).
-        trig: optional (2, N, 3) output, cos and sin of the new headings (else a scratch).
+        trig: optional (2, N, R) output, cos and sin of the new headings (else a scratch).
     """
     from formation_env.robot.kernels import rk4_inplace
 

@@ -88,7 +88,7 @@ def _substeps(X, Y, P, U, W, CS, SN, UR, WR, C, A, n, h, substeps, L0, L1, L2, L
 def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):  # pragma: no cover
     """Advance ``state`` (5, M) in place by dt with ``substeps`` RK4 steps (ZOH input).
 
-    M = N formations x 3 robots, flattened; v_ref, ref_max, delta: (M, 2); coef: (M, 6);
+    M = N formations x R robots, flattened; v_ref, ref_max, delta: (M, 2); coef: (M, 6);
     a: (M,); lim: (4,) [u_max, w_max, du_max, dw_max]. The heading's (cos, sin) is computed
     once per step and carried through the stages and substeps by exact rotations; its final
     value goes to ``trig`` (2, M) (the env step's measurement reuses it).

@@ -21,6 +21,7 @@ from types import MappingProxyType
 import numpy as np
 
 from formation_env.errors import ConfigError
+from formation_env.geometry import NUM_ROBOTS
 from formation_env.validation import as_finite_array, require_positive_fields
 
 __all__ = [
@@ -111,31 +112,37 @@ class ActuatorLimits:
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Physical parameters of the three robots of one formation (heterogeneous allowed).
+    """Physical parameters of the R robots of one formation (heterogeneous allowed; by
+    default R = 3, the paper's triangle, :data:`formation_env.geometry.NUM_ROBOTS`).
 
     Attributes:
-        theta: (3, 6) identified parameters of eq. 8, one row per robot (units above).
-        a: (3,) distance from the point of interest to the wheel-axle centre [m], > 0 (eq. 1).
-        limits: actuator saturations shared by the three robots.
+        theta: (R, 6) identified parameters of eq. 8, one row per robot (units above), R >= 1;
+            a (6,) row is shared by len(a) robots (a 1-D a of several offsets), else by 3.
+        a: (R,) distance from the point of interest to the wheel-axle centre [m], > 0 (eq. 1);
+            a scalar is shared by the R robots. The default is 3 offsets of 0.2 m.
+        limits: actuator saturations shared by the robots.
     """
 
-    theta: np.ndarray = field(default_factory=lambda: np.tile(preset_theta("pioneer3dx_laser"), (3, 1)))
-    a: np.ndarray = field(default_factory=lambda: np.full(3, 0.2))
+    theta: np.ndarray = field(default_factory=lambda: np.tile(preset_theta("pioneer3dx_laser"),
+                                                              (NUM_ROBOTS, 1)))
+    a: np.ndarray = field(default_factory=lambda: np.full(NUM_ROBOTS, 0.2))
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, ActuatorLimits):
             raise ConfigError(f"limits must be an ActuatorLimits, got {type(self.limits).__name__}")
         theta = as_finite_array(self.theta, "theta")
-        if theta.shape == (6,):
-            theta = np.tile(theta, (3, 1))
-        if theta.shape != (3, 6):
-            raise ConfigError(f"theta must have shape (6,) or (3, 6), got {theta.shape}")
-        validate_theta(theta)
         a = as_finite_array(self.a, "a")
-        a = np.broadcast_to(a, (3,)).copy() if a.shape in ((), (1,)) else a
-        if a.shape != (3,):
-            raise ConfigError(f"a must be a scalar or have shape (3,), got {a.shape}")
+        if theta.shape == (6,):  # one row for every robot: as many as a has offsets, else 3
+            theta = np.tile(theta, (a.shape[0] if a.ndim == 1 and a.shape[0] > 1 else NUM_ROBOTS, 1))
+        if theta.ndim != 2 or theta.shape[0] < 1 or theta.shape[1] != 6:
+            raise ConfigError(f"theta must have shape (6,) or (R, 6) with R >= 1 robots, got {theta.shape}")
+        validate_theta(theta)
+        robots = theta.shape[0]
+        a = np.broadcast_to(a, (robots,)).copy() if a.shape in ((), (1,)) else a
+        if a.shape != (robots,):
+            raise ConfigError(f"a must be a scalar or have shape ({robots},) (one offset per robot of "
+                              f"theta; the default a is for 3 robots), got {a.shape}")
         if np.any(a <= 0):
             raise ConfigError(f"a (point-of-interest offset) must be > 0 for every robot, got {a}")
         theta.setflags(write=False)
@@ -144,8 +151,13 @@ class RobotParams:
         object.__setattr__(self, "a", a)
 
     @property
+    def num_robots(self) -> int:
+        """R, the robots of the formation (theta's rows)."""
+        return self.theta.shape[0]
+
+    @property
     def ref_max(self) -> np.ndarray:
-        """(3, 2) largest references [u_ref, w_ref] each robot's servo accepts: the ones that
+        """(R, 2) largest references [u_ref, w_ref] each robot's servo accepts: the ones that
         hold the top speeds in steady state, [u_max th4, w_max th6] (eq. 8 at rest with the
         other velocity 0). For the Pioneers th4, th6 ~= 1, so about [0.75 m/s, 1.8 rad/s];
         for a robot whose references are not in velocity units (RobuLAB-10, th4 = 6.48) the
@@ -157,14 +169,22 @@ class RobotParams:
     @classmethod
     def from_presets(
         cls,
-        names: str | tuple[str, str, str] = "pioneer3dx_laser",
-        a: float | tuple[float, float, float] = 0.2,
+        names: str | tuple[str, ...] = "pioneer3dx_laser",
+        a: float | tuple[float, ...] = 0.2,
         limits: ActuatorLimits | None = None,
+        num_robots: int | None = None,
     ) -> RobotParams:
-        """Build from one preset name (all robots alike) or three (heterogeneous formation)."""
-        names = (names,) * 3 if isinstance(names, str) else tuple(names)
-        if len(names) != 3:
-            raise ConfigError(f"need one or three preset names, got {len(names)}")
+        """Build from one preset name (``num_robots`` robots alike, default 3: the paper's
+        triangle) or one name per robot (a heterogeneous formation of len(names) robots)."""
+        if num_robots is not None and (isinstance(num_robots, bool) or not isinstance(num_robots, int)
+                                       or num_robots < 1):
+            raise ConfigError(f"num_robots must be an int >= 1, got {num_robots!r}")
+        if isinstance(names, str):
+            names = (names,) * (NUM_ROBOTS if num_robots is None else num_robots)
+        names = tuple(names)
+        if not names or (num_robots is not None and len(names) != num_robots):
+            raise ConfigError(f"need one preset name or one per robot ({num_robots or 'R >= 1'}), "
+                              f"got {len(names)}")
         theta = np.stack([preset_theta(n) for n in names])
         return cls(theta=theta, a=np.asarray(a, dtype=float), limits=limits or ActuatorLimits())
 

@@ -1,4 +1,4 @@
-"""Batched robot-layer simulator: N formations x 3 robots, RK4 under a zero-order hold.
+"""Batched robot-layer simulator: N formations x R robots (3 by default), RK4 under a zero-order hold.
 
 One env-step advances every robot of every formation by one control period ``dt``
 (default Ts = 0.1 s, the Pioneer's 100 ms cycle). N = 1 runs the same code as N = 65,536.
@@ -99,14 +99,15 @@ class _Episode:
     seed: np.ndarray  # uint64 formation seed
     episode: np.ndarray  # uint64 episode counter
     step: np.ndarray  # int64 steps since reset
-    theta: np.ndarray  # (N, 3, 6) current true theta
+    theta: np.ndarray  # (N, R, 6) current true theta
     payload_at: np.ndarray  # step index of the payload event (-1: none)
     payload_factor: np.ndarray  # factor applied at the event
-    delta: np.ndarray  # (N, 3, 2) additive uncertainty Delta of eq. 8
+    delta: np.ndarray  # (N, R, 2) additive uncertainty Delta of eq. 8
 
 
 class BatchSimulator:
-    """N formations of three unicycles with the velocity-input dynamics of eq. 8.
+    """N formations of R unicycles (R = robot.num_robots; 3 by default) with the
+    velocity-input dynamics of eq. 8. The robots' dynamics are independent of each other.
 
     Args:
         num_formations: N >= 1.
@@ -117,7 +118,7 @@ class BatchSimulator:
         noise_method: how the sensor noise's normals are drawn ("box-muller", the default,
             or "ziggurat": ~6x cheaper, other numbers; :data:`formation_env.sim.rng.NOISE_METHODS`).
 
-    State layout (components, each (N, 3)): x, y [m] of the point of interest, psi [rad]
+    State layout (components, each (N, R)): x, y [m] of the point of interest, psi [rad]
     (wrapped to [-pi, pi)), u [m/s], w [rad/s].
     """
 
@@ -150,24 +151,31 @@ class BatchSimulator:
         lim = self.robot.limits
         self._limits = np.array([lim.u_max, lim.w_max, lim.du_max, lim.dw_max])
         n = self.num_formations
-        self._state = np.zeros((5, n, 3))
-        self._trig = np.zeros((2, n, 3))  # the integrator's heading cos/sin (scratch)
-        self._a = np.ascontiguousarray(np.broadcast_to(self.robot.a, (n, 3)))
-        self._ref_max = np.ascontiguousarray(np.broadcast_to(self.robot.ref_max, (n, 3, 2)))
+        r = self.num_robots
+        self._state = np.zeros((5, n, r))
+        self._trig = np.zeros((2, n, r))  # the integrator's heading cos/sin (scratch)
+        # copies (writeable, C-contiguous for any N; at N = 1 ascontiguousarray kept the read-only view)
+        self._a = np.broadcast_to(self.robot.a, (n, r)).copy()
+        self._ref_max = np.broadcast_to(self.robot.ref_max, (n, r, 2)).copy()
         self._ep = _Episode(
             seed=np.zeros(n, np.uint64),
             episode=np.zeros(n, np.uint64),
             step=np.zeros(n, np.int64),
-            theta=np.broadcast_to(self.robot.theta, (n, 3, 6)).copy(),
+            theta=np.broadcast_to(self.robot.theta, (n, r, 6)).copy(),
             payload_at=np.full(n, -1, np.int64),
             payload_factor=np.ones(n),
-            delta=np.zeros((n, 3, 2)),
+            delta=np.zeros((n, r, 2)),
         )
         self._coef = coefficients(self._ep.theta)
         self._events_pending = False
         self._reset_done = False
 
     # ------------------------------------------------------------------ state views
+    @property
+    def num_robots(self) -> int:
+        """R, the robots per formation (``robot.num_robots``)."""
+        return self.robot.num_robots
+
     @property
     def t(self) -> np.ndarray:
         """(N,) time since each formation's reset [s] (steps * dt, so it never drifts)."""
@@ -180,22 +188,23 @@ class BatchSimulator:
 
     @property
     def pose(self) -> np.ndarray:
-        """(N, 3, 3) true [x, y, psi] of each robot's point of interest [m, m, rad]."""
+        """(N, R, 3) true [x, y, psi] of each robot's point of interest [m, m, rad]."""
         return np.moveaxis(self._state[0:3], 0, -1).copy()
 
     @property
     def velocity(self) -> np.ndarray:
-        """(N, 3, 2) true [u, w] of each robot [m/s, rad/s]."""
+        """(N, R, 2) true [u, w] of each robot [m/s, rad/s]."""
         return np.moveaxis(self._state[3:5], 0, -1).copy()
 
     @property
     def positions(self) -> np.ndarray:
-        """(N, 6) x = [x1 y1 x2 y2 x3 y3] as used by :mod:`formation_env.geometry` [m]."""
-        return np.stack([self._state[0], self._state[1]], axis=-1).reshape(self.num_formations, 6)
+        """(N, 2 R) x = [x1 y1 x2 y2 ...] ([x1 y1 x2 y2 x3 y3] as used by
+        :mod:`formation_env.geometry` for the triangle) [m]."""
+        return np.stack([self._state[0], self._state[1]], axis=-1).reshape(self.num_formations, -1)
 
     @property
     def theta(self) -> np.ndarray:
-        """(N, 3, 6) the true current dynamic parameters (after randomisation and events)."""
+        """(N, R, 6) the true current dynamic parameters (after randomisation and events)."""
         return self._ep.theta.copy()
 
     @property
@@ -238,16 +247,16 @@ class BatchSimulator:
         """Start new episodes for some (default: all) formations.
 
         Args:
-            initial_pose: (3, 3) or (len(indices), 3, 3) nominal [x, y, psi] per robot,
+            initial_pose: (R, 3) or (len(indices), R, 3) nominal [x, y, psi] per robot,
                 before the randomised offsets.
             seed: int s (formation k gets s + k, k its index in the batch), one seed per
                 reset formation, or None. A formation reset without a seed continues its
                 own stream (next episode). Before the first seeded reset, None draws
                 entropy.
             indices: formations to reset (ints or a bool mask); default all.
-            initial_velocity: (3, 2) or (len(indices), 3, 2) [u, w]; default 0.
-            theta: nominal (3, 6) or (len(indices), 3, 6) parameters; default robot.theta.
-            delta: additive uncertainty Delta of eq. 8, (3, 2) or (len, 3, 2); default 0.
+            initial_velocity: (R, 2) or (len(indices), R, 2) [u, w]; default 0.
+            theta: nominal (R, 6) or (len(indices), R, 6) parameters; default robot.theta.
+            delta: additive uncertainty Delta of eq. 8, (R, 2) or (len, R, 2); default 0.
         """
         idx = self._indices(indices)
         m = idx.size
@@ -264,15 +273,16 @@ class BatchSimulator:
                 raise InputError(f"seed must be an int >= 0 or {m} ints >= 0, got shape {np.shape(seed)}")
         else:
             keys = formation_keys(seed, idx)
-        pose = self._per_formation(initial_pose, (3, 3), m, "initial_pose")
-        vel = (np.zeros((m, 3, 2)) if initial_velocity is None
-               else self._per_formation(initial_velocity, (3, 2), m, "initial_velocity"))
+        r = self.num_robots
+        pose = self._per_formation(initial_pose, (r, 3), m, "initial_pose")
+        vel = (np.zeros((m, r, 2)) if initial_velocity is None
+               else self._per_formation(initial_velocity, (r, 2), m, "initial_velocity"))
         if theta is None:  # the robot's theta, validated when it was made
-            nominal = np.broadcast_to(self.robot.theta, (m, 3, 6))
+            nominal = np.broadcast_to(self.robot.theta, (m, r, 6))
         else:
-            nominal = self._per_formation(theta, (3, 6), m, "theta")
+            nominal = self._per_formation(theta, (r, 6), m, "theta")
             validate_theta(nominal)
-        new_delta = 0.0 if delta is None else self._per_formation(delta, (3, 2), m, "delta")
+        new_delta = 0.0 if delta is None else self._per_formation(delta, (r, 2), m, "delta")
         ep = self._ep
         if keys is not None:
             ep.seed[idx] = keys
@@ -308,17 +318,17 @@ class BatchSimulator:
         """Advance every formation by one control period.
 
         Args:
-            v_ref: (N, 3, 2) velocity references [u_ref (m/s), w_ref (rad/s)], held
+            v_ref: (N, R, 2) velocity references [u_ref (m/s), w_ref (rad/s)], held
                 constant over the period (zero-order hold).
-            delta: optional (N, 3, 2) extra uncertainty Delta of eq. 8 for this period,
+            delta: optional (N, R, 2) extra uncertainty Delta of eq. 8 for this period,
                 added to the per-episode one.
         """
         if not self._reset_done:
             raise RuntimeError("call reset() before step()")
         n = self.num_formations
         v_ref = np.asarray(v_ref, dtype=np.float64)
-        if v_ref.shape != (n, 3, 2):
-            raise InputError(f"v_ref must have shape ({n}, 3, 2), got {v_ref.shape}")
+        if v_ref.shape != (n, self.num_robots, 2):
+            raise InputError(f"v_ref must have shape ({n}, {self.num_robots}, 2), got {v_ref.shape}")
         if not np.isfinite(v_ref).all():
             raise InputError("v_ref contains NaN or inf")
         self.apply_events()
@@ -336,7 +346,8 @@ class BatchSimulator:
         events = ep.step == ep.payload_at
         if events.any():
             sel = np.flatnonzero(events)
-            ep.theta[np.ix_(sel, range(3), PAYLOAD_THETA_INDICES)] *= ep.payload_factor[sel, None, None]
+            robots = range(self.num_robots)
+            ep.theta[np.ix_(sel, robots, PAYLOAD_THETA_INDICES)] *= ep.payload_factor[sel, None, None]
             self._refresh_coefficients()
         self._events_pending = bool(np.any(ep.payload_at > ep.step))
 
@@ -348,7 +359,7 @@ class BatchSimulator:
 
     # ------------------------------------------------------------------ sensors
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured (pose (N, 3, 3), velocity (N, 3, 2)): the true state plus sensor noise.
+        """Measured (pose (N, R, 3), velocity (N, R, 2)): the true state plus sensor noise.
 
         The noise of a formation depends only on its (seed, episode, step), so calling
         measure() twice in one step returns the same numbers.
@@ -362,13 +373,14 @@ class BatchSimulator:
         return pose, vel
 
     def measurement_noise(self) -> np.ndarray | None:
-        """(N, 3, 5) sensor noise [x, y, psi, u, w] of the current step (each formation's
+        """(N, R, 5) sensor noise [x, y, psi, u, w] of the current step (each formation's
         (seed, episode, step)), or None without noise; normals by :attr:`noise_method`. The
         env step draws the same numbers inside its kernel."""
         r = self.randomization
         if not r.has_noise:
             return None
         ep = self._ep
-        z = rng.sensor_normal(ep.seed, ep.episode, ep.step, 15, self.noise_method)
-        z = z.reshape(-1, 3, 5)
+        robots = self.num_robots
+        z = rng.sensor_normal(ep.seed, ep.episode, ep.step, 5 * robots, self.noise_method)  # 5 per robot
+        z = z.reshape(-1, robots, 5)
         return z * np.array([*r.pose_noise, *r.vel_noise])
