@@ -1,5 +1,5 @@
 """``formation-env warmup``: compile and cache every kernel once (after install, in CI,
-before spawning SubprocVecEnv workers), so no later run waits ~20 s for it."""
+before spawning SubprocVecEnv workers), so no later run waits ~50 s for it."""
 
 from __future__ import annotations
 

@@ -10,6 +10,7 @@ estimates. All configuration lives in :class:`baselines.paper_config.PaperSettin
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +19,8 @@ import numpy as np
 from baselines.metrics import performance_indexes
 from baselines.paper_config import PAPER_TABLE_I, PaperSettings
 from formation_env import geometry
-from formation_env.compensation import COMPENSATORS, Compensator, CompensatorGains, make_compensator
+from formation_env.compensation import COMPENSATORS, Compensator, CompensatorGains
+from formation_env.compensation import make_compensator as compensator_by_name
 from formation_env.control.multilayer import MultiLayerController
 from formation_env.files import atomic_write_text, strict_json
 from formation_env.planning import paper_plan
@@ -65,8 +67,16 @@ def paper_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compe
     """The compensation layer ``method`` with the paper's settings ``s``: estimates
     (1 + estimate_error) theta, its T(v_err) gains and (adaptive) its gamma, Gamma."""
     options = {"gamma": s.gamma, "Gamma": tuple(s.Gamma)} if method == "adaptive" else {}
-    return make_compensator(method, (1.0 + s.estimate_error) * theta,
-                            CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w), **options)
+    return compensator_by_name(method, (1.0 + s.estimate_error) * theta,
+                               CompensatorGains(s.k_u, s.k_w, s.l_u, s.l_w), **options)
+
+
+def make_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compensator:
+    """Deprecated name of :func:`paper_compensator` (0.1; two functions of this name had
+    different signatures: formation_env.compensation.make_compensator is the registry's)."""
+    warnings.warn("baselines.reproduce.make_compensator is now paper_compensator", DeprecationWarning,
+                  stacklevel=2)
+    return paper_compensator(method, s, theta)
 
 
 def simulate(method: str, s: PaperSettings) -> Run:

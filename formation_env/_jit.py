@@ -227,12 +227,12 @@ _announced = False
 
 
 def _announce_compiling() -> None:
-    """One line on stderr at the first cache miss of a process: the silent ~20 s of a cold
+    """One line on stderr at the first cache miss of a process: the silent ~50 s of a cold
     start looked like a hang (``formation-env warmup`` compiles everything ahead)."""
     global _announced
     if not _announced:
         _announced = True
-        print(f"formation_env: compiling the kernels once for this machine and version (~20 s; cache "
+        print(f"formation_env: compiling the kernels once for this machine and version (~1 min; cache "
               f"{cache_dir()})", file=sys.stderr, flush=True)
 
 

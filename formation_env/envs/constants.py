@@ -7,13 +7,15 @@ this, neither imports the other for it)."""
 VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
 
 # ---------------------------------------------------------------------- observation layout
-#: The per-robot observation, in order: (field, size, the action layers that have it,
-#: quantity, scaling, clipped to +-OBS_CLIP). Fields of fewer layers come last, so a field's
-#: offset is the same in every layer that has it. formation_env.envs.observation turns this
-#: into the public description (offsets, dimensions, the docstring table); the compiled
-#: step writes at the OBS_* offsets below; tests/test_observation.py pins every index.
-_ALL = ("velocity", "compensation", "residual")
-_CONTROL = ("compensation", "residual")
+#: The per-robot observation, in order: (field, size, which action layers have it, quantity,
+#: scaling, clipped to +-OBS_CLIP). "all": every layer; "control": the layers that run the
+#: control layer (ActionLayer.runs_control); "base": those with a compensator under the
+#: action (ActionLayer.has_base, which run the control layer too). Fields of fewer layers
+#: come last, so a field's offset is the same in every layer that has it.
+#: formation_env.envs.observation turns this into the public description (offsets,
+#: dimensions, the docstring table); the compiled step writes at the OBS_* offsets below;
+#: tests/test_observation.py pins every index.
+_ALL, _CONTROL, _BASE = "all", "control", "base"
 OBS_FIELDS = (
     ("q_err", 6, _ALL, "formation error q_des - q = [xF, yF, psiF, pF, qF, betaF]",
      "/ [1 m, 1 m, pi, 1 m, 1 m, pi]", True),
@@ -28,7 +30,7 @@ OBS_FIELDS = (
      "/ [u_max, w_max]", True),
     ("v_d_dot", 2, _CONTROL, "v_d_dot (backward difference)", "/ [0.3 m/s^2, 1.745 rad/s^2]", True),
     ("v_err", 2, _CONTROL, "velocity error v_d - v", "/ [u_max, w_max]", True),
-    ("v_ref_base", 2, ("residual",), "baseline compensator's v_ref (residual only)", "/ ref_max", True),
+    ("v_ref_base", 2, _BASE, "baseline compensator's v_ref (residual only)", "/ ref_max", True),
 )
 #: observation entries are clipped to +- this (those marked clipped)
 OBS_CLIP = 10.0

@@ -197,7 +197,7 @@ class FormationCore:
         self.action_layer = action_layer
         self.robot = coerce_robot(robot)
         lim = self.robot.limits
-        if action_layer != "residual" and not np.isfinite(self.robot.ref_max).all():
+        if not self.layer.has_base and not np.isfinite(self.robot.ref_max).all():
             raise ConfigError(f"action_layer {action_layer!r} maps actions to v_ref = a * ref_max and "
                               f"needs finite velocity limits (ActuatorLimits u_max, w_max), got "
                               f"{lim.u_max}, {lim.w_max}")
@@ -227,7 +227,7 @@ class FormationCore:
         self.kappa = coerce_kappa(kappa, self.dt)
         self.residual_base = residual_base
         self.estimate_error = estimate_error
-        self._controller = self._make_controller() if action_layer != "velocity" else None
+        self._controller = self._make_controller() if self.layer.runs_control else None
         self.obs_dim = observation.obs_dim(action_layer)  # entries per robot
         self._plans: PlanTable | None = None
         from formation_env.envs import kernels as k  # numba: not at import formation_env
@@ -284,7 +284,8 @@ class FormationCore:
         return k.StepConfig(
             dt=self.dt, w_pose=w.pose, w_shape=w.shape, w_velocity=w.velocity, w_effort=w.effort,
             w_failure=w.failure, collision=self.collision_distance, divergence=self.divergence_error,
-            max_cycles=self.max_cycles, layer=self.layer.code, substeps=self.sim.substeps, obs_clip=OBS_CLIP,
+            max_cycles=self.max_cycles, layer=self.layer.code, control=int(self.layer.runs_control),
+            base=int(self.layer.has_base), substeps=self.sim.substeps, obs_clip=OBS_CLIP,
             noise=noise, residual_scale=self.residual_scale.copy(), inv_v_max=1.0 / self.v_max,
             inv_acc_scale=1.0 / self.acc_scale, inv_err_scale=1.0 / np.array(OBS_Q_ERR_SCALE),
             inv_qdot_scale=1.0 / np.array(OBS_Q_DES_DOT_SCALE),
@@ -549,9 +550,9 @@ class FormationCore:
         s = {"t": self.sim.t, "pose": sig.pose, "velocity": sig.velocity, "q": sig.q, "q_des": sig.q_des,
              "q_des_dot": sig.q_des_dot, "q_err": sig.q_err, "degenerate": self._outputs.degenerate,
              "v_ref": sig.v_ref}
-        if self.action_layer != "velocity":
+        if self.layer.runs_control:
             s.update(v_d=sig.v_d, v_d_dot=sig.v_d_dot, v_err=sig.v_err)
-        if self.action_layer == "residual":
+        if self.layer.has_base:
             s["v_ref_base"] = sig.v_ref_base
         return s
 

@@ -56,8 +56,6 @@ from formation_env.envs.constants import (
     OBS_V_ERR,
     OBS_V_REF_BASE,
     OBS_VELOCITY,
-    RESIDUAL,
-    VELOCITY,
 )
 from formation_env.geometry.kernels import degenerate, forward_trig, inverse_cs, norm2, wrap
 from formation_env.planning.kernels import path_pose, shape_point, table_point
@@ -89,6 +87,8 @@ class StepConfig(NamedTuple):
     divergence: float  # ||q_err_P|| + ||q_err_S|| above this ends it
     max_cycles: int  # steps before truncation
     layer: int  # the action layer's code (envs.constants: VELOCITY, COMPENSATION, RESIDUAL)
+    control: int  # 1: the control layer runs (ActionLayer.runs_control)
+    base: int  # 1: v_ref = base compensator + a residual_scale (ActionLayer.has_base)
     substeps: int  # RK4 substeps per Ts
     obs_clip: float  # clipped observation entries lie in +- this
     noise: int  # NO_NOISE, NOISE_BOX_MULLER or NOISE_ZIGGURAT
@@ -224,7 +224,7 @@ _ARRAYS = {
               **dict.fromkeys(("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort"),
                               ("float64", 1))},
 }
-_INTS = {"max_cycles", "layer", "substeps", "noise", "kind"}
+_INTS = {"max_cycles", "layer", "control", "base", "substeps", "noise", "kind"}
 
 
 def checked(record: NamedTuple) -> NamedTuple:
@@ -325,7 +325,7 @@ def _apply_action(lo, hi, action, cfg, robots, sig):  # pragma: no cover - compi
     steps, ref_max, theta, coef = robots.steps, robots.ref_max, robots.theta, robots.coef
     payload_at, payload_factor = robots.payload_at, robots.payload_factor
     v_base, v_ref, prev_a = sig.v_ref_base, sig.v_ref, sig.prev_action
-    residual, scale = cfg.layer == RESIDUAL, cfg.residual_scale
+    residual, scale = cfg.base != 0, cfg.residual_scale
     for n in range(lo, hi):
         if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
             f = payload_factor[n]
@@ -441,13 +441,13 @@ def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no
     q, q_des, q_des_dot, q_err, vel = sig.q, sig.q_des, sig.q_des_dot, sig.q_err, sig.velocity
     v_d, v_d_dot, v_err = sig.v_d, sig.v_d_dot, sig.v_err
     kappa, sat, rate_clip, prev_vd = ctrl
-    a, dt, layer, cpsi, spsi, q_trig = robots.a, cfg.dt, cfg.layer, w.cpsi, w.spsi, w.q_trig
+    a, dt, control, cpsi, spsi, q_trig = robots.a, cfg.dt, cfg.control != 0, w.cpsi, w.spsi, w.q_trig
     q_dot_ref = np.empty(6)
     for n in range(lo, hi):
         if not (stepping or active[n]):
             continue
         formation_error(q_des[n], q[n], q_err[n])
-        if layer != VELOCITY:
+        if control:
             k = n - lo
             control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
             robot_velocities(q[n], (q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3]), q_dot_ref,
@@ -462,7 +462,7 @@ def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no
 def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover - compiled
     """The compensation layer under the residual (eqs. 9-10, theta^ adapted in place):
     v_ref_base, which the next step's action is added to."""
-    if cfg.layer == RESIDUAL:
+    if cfg.base != 0:
         kind, theta, bounds, adapt, gains = comp
         v_d, v_d_dot, vel, v_base, dt = sig.v_d, sig.v_d_dot, sig.velocity, sig.v_ref_base, cfg.dt
         sat = np.empty((3, 2))
@@ -476,7 +476,7 @@ def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover -
 def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no cover - compiled
     """The observation rows at the offsets of :data:`formation_env.envs.constants.OBS_FIELDS`
     (the layout: :mod:`formation_env.envs.observation`)."""
-    clip, layer = cfg.obs_clip, cfg.layer
+    clip, control, base = cfg.obs_clip, cfg.control != 0, cfg.base != 0
     inv_v_max, inv_acc = cfg.inv_v_max, cfg.inv_acc_scale
     inv_err, inv_qdot = cfg.inv_err_scale, cfg.inv_qdot_scale
     q_des, q_err, q_des_dot, pose, vel = sig.q_des, sig.q_err, sig.q_des_dot, sig.pose, sig.velocity
@@ -505,12 +505,12 @@ def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no 
                 obs[n, i, OBS_PREV_ACTION + j] = prev_a[n, i, j]
             for j in range(3):
                 obs[n, i, OBS_ROBOT_ID + j] = 1.0 if i == j else 0.0
-            if layer != VELOCITY:
+            if control:
                 for j in range(2):
                     _put(obs, n, i, OBS_V_D + j, v_d[n, i, j] * inv_v_max[j], clip)
                     _put(obs, n, i, OBS_V_D_DOT + j, v_d_dot[n, i, j] * inv_acc[j], clip)
                     _put(obs, n, i, OBS_V_ERR + j, v_err[n, i, j] * inv_v_max[j], clip)
-            if layer == RESIDUAL:
+            if base:
                 for j in range(2):
                     _put(obs, n, i, OBS_V_REF_BASE + j, v_base[n, i, j] / ref_max[n, i, j], clip)
 
@@ -521,7 +521,7 @@ def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compil
     truncation) and the running indexes."""
     state, steps, finite = robots.state, robots.steps, w.finite
     q_err, prev_a, v_ref, v_err = sig.q_err, sig.prev_action, sig.v_ref, sig.v_err
-    dt, layer, max_cycles = cfg.dt, cfg.layer, cfg.max_cycles
+    dt, control, max_cycles = cfg.dt, cfg.control != 0, cfg.max_cycles
     collision_d, divergence = cfg.collision, cfg.divergence
     w_pose, w_shape, w_velocity, w_effort, w_failure = (cfg.w_pose, cfg.w_shape, cfg.w_velocity, cfg.w_effort,
                                                         cfg.w_failure)
@@ -549,7 +549,7 @@ def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compil
         for i in range(3):
             cost = w_pose * e_p + w_shape * e_s
             cost += w_effort * (prev_a[n, i, 0] ** 2 + prev_a[n, i, 1] ** 2)
-            if layer != VELOCITY:
+            if control:
                 cost += w_velocity * norm2(v_err[n, i, 0], v_err[n, i, 1])
             reward[n, i] = -dt * cost - (w_failure if terminated else 0.0)
             effort += v_ref[n, i, 0] ** 2 + v_ref[n, i, 1] ** 2

@@ -30,8 +30,9 @@ class ObsField:
     #: first index and number of entries
     offset: int
     size: int
-    #: the action layers whose observation has it
-    layers: tuple[str, ...]
+    #: which action layers have it: "all", "control" (those that run the control layer) or
+    #: "base" (those with a compensator under the action)
+    group: str
     quantity: str
     #: how it is scaled ("/ [u_max, w_max]": divided by those; "-": dimensionless)
     scaling: str
@@ -45,13 +46,18 @@ class ObsField:
 
 
 def _fields() -> tuple[ObsField, ...]:
-    out = tuple(ObsField(name, constants.OBS_OFFSET[name], size, tuple(layers), quantity, scaling, clipped)
-                for name, size, layers, quantity, scaling, clipped in constants.OBS_FIELDS)
+    out = tuple(ObsField(name, constants.OBS_OFFSET[name], size, group, quantity, scaling, clipped)
+                for name, size, group, quantity, scaling, clipped in constants.OBS_FIELDS)
     for layer in ACTION_LAYERS:  # each layer's fields are a prefix: one offset per field
-        has = [layer in f.layers for f in out]
+        has = [_has(layer, f) for f in out]
         if has != sorted(has, reverse=True):
             raise AssertionError(f"the fields of {layer!r} are not a prefix of OBS_FIELDS")
     return out
+
+
+def _has(layer: str, field: ObsField) -> bool:
+    entry = ACTION_LAYERS[layer]
+    return {"all": True, "control": entry.runs_control, "base": entry.has_base}[field.group]
 
 
 #: Every field, in order.
@@ -61,7 +67,7 @@ FIELDS = _fields()
 def fields(layer: str) -> tuple[ObsField, ...]:
     """The fields of ``layer``'s observation (a ConfigError for an unknown layer)."""
     ACTION_LAYERS.resolve(layer, "action_layer")
-    return tuple(f for f in FIELDS if layer in f.layers)
+    return tuple(f for f in FIELDS if _has(layer, f))
 
 
 def obs_dim(layer: str) -> int:

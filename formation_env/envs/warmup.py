@@ -1,6 +1,6 @@
 """Compile (and cache) every kernel ahead of use: ``formation-env warmup``.
 
-A cold first use compiles the kernels for ~20 s (once per machine and source version, see
+A cold first use compiles the kernels for ~50 s (once per machine and source version, see
 :mod:`formation_env._jit`); four SubprocVecEnv workers on a cold cache each wait for it.
 Running this once (after install, in CI, before spawning workers) moves that wait here.
 """
