@@ -452,14 +452,18 @@ class FormationCore:
         from formation_env.envs import kernels as k
 
         c = self._controller
-        sources = (self._config, self._plans.arrays, self.sim._coef,
+        sim, ep = self.sim, self.sim._ep
+        # every array a record holds, by identity: a replaced one (not only those we know
+        # to be replaced today) rebuilds the records rather than leave the step a stale one
+        sources = (self._config, self._plans.arrays, sim._coef,
                    None if c is None else c.differentiator.previous,
-                   c.compensator.kernel_args() if self.layer.has_base else None)
+                   c.compensator.kernel_args() if self.layer.has_base else None,
+                   sim._state, sim._trig, sim._ref_max, sim._a, sim._limits, ep.step, ep.delta, ep.seed,
+                   ep.episode, ep.theta, ep.payload_at, ep.payload_factor)
         if self._records is not None and len(sources) == len(self._sources) \
                 and all(a is b for a, b in zip(sources, self._sources, strict=True)):
             return
-        config, plans, coef, prev_v_d, comp = sources
-        sim, ep = self.sim, self.sim._ep
+        config, plans, coef, prev_v_d, comp = sources[:5]
         # a and ref_max are constants (never written); at N = 1 the simulator's are read-only
         # broadcasts, another numba type: the kernel gets writeable copies (one compiled step)
         robots = k.Robots(sim._state, sim._trig, ep.step, _writeable(sim._ref_max), ep.delta, coef,
