@@ -2,8 +2,9 @@
 and the validation of ``train``.
 
 A *method* is a baseline compensator (``none``, ``fixed``, ``adaptive``: the env's residual
-layer with a zero residual on that compensator, which is exactly the baseline) or a saved
-SB3 policy: any SB3 zip of an algorithm with Box actions (SB3_ALGOS), told where it acts
+layer with a zero residual on that compensator, which is exactly the baseline), a policy of
+``train --backend rllib`` (exported TorchScript or RLlib checkpoint, with its sidecar) or a
+saved SB3 policy: any SB3 zip of an algorithm with Box actions (SB3_ALGOS), told where it acts
 (algorithm, action layer, residual settings) by its sidecar JSON (docs/sidecar.md) or, for a
 zip without one, by :class:`PolicySpec` (the ``--algo``/``--layer``/... flags; the
 algorithm can also be read from SB3's saved data). One rollout runs ``num_seeds``
@@ -183,21 +184,25 @@ def _check_spaces(model: Any, env: Any, path: Path, layer: str, origin: str) -> 
 
 
 def load_method(spec: str, name: str | None = None, given: PolicySpec | None = None) -> Method:
-    """A baseline name or the path of an SB3 zip. The zip's algorithm, layer and residual
-    settings come from its ``.json`` sidecar if it has one (``given``, the flags, may only
-    agree with it or fill what it leaves open), else from ``given`` (``layer`` required;
-    ``algo`` unless :func:`zip_algorithms` tells it). UsageError, before anything runs, if
-    the file is missing, its sidecar malformed, a required setting missing, the algorithm
-    at odds with the zip's saved data, the zip not loadable, or the model's observation or
-    action space not the env's of its layer."""
+    """A baseline name, the path of an SB3 zip, or a ``train --backend rllib`` policy (its
+    exported ``.pt`` or its RLlib checkpoint directory, each with its sidecar). The zip's
+    algorithm, layer and residual settings come from its ``.json`` sidecar if it has one
+    (``given``, the flags, may only agree with it or fill what it leaves open), else from
+    ``given`` (``layer`` required; ``algo`` unless :func:`zip_algorithms` tells it).
+    UsageError, before anything runs, if the file is missing, its sidecar malformed, a
+    required setting missing, the algorithm at odds with the zip's saved data, the zip not
+    loadable, or the model's observation or action space not the env's of its layer."""
     given = given or PolicySpec()
     if spec in BASELINES:
         if given.given():
             raise UsageError(f"{', '.join(map(flag, given.given()))}: for a policy zip; {spec} is a baseline")
         return Method(spec, {"action_layer": "residual", "residual_base": spec}, source={"baseline": spec})
     path = Path(spec)
+    if is_exported(path):
+        return _load_exported(path, name, given)
     if not path.is_file():
-        raise UsageError(f"no policy {spec!r}: give one of {', '.join(BASELINES)} or an SB3 .zip path")
+        raise UsageError(f"no policy {spec!r}: give one of {', '.join(BASELINES)}, an SB3 .zip path, an "
+                         "exported .pt policy or an RLlib checkpoint directory")
     resolved, origin = _resolve(path, given)
     as_algo = f" as {resolved.algo}" if resolved.algo else ""
     try:
@@ -218,9 +223,7 @@ def load_method(spec: str, name: str | None = None, given: PolicySpec | None = N
     elif known and resolved.algo not in known:
         raise UsageError(f"policy {path}: algo {resolved.algo} ({origin}), but its saved data is that of a "
                          f"{' or '.join(known)} model")
-    kwargs: dict[str, Any] = {"action_layer": resolved.layer}
-    if resolved.layer == "residual":
-        kwargs.update({k: getattr(resolved, k) for k in _RESIDUAL_ONLY if getattr(resolved, k) is not None})
+    kwargs = _env_kwargs(resolved)
     try:
         env = make_vec_env(1, **kwargs)  # checks the settings; the spaces the model must have
     except (FormationEnvError, TypeError, ValueError) as exc:
@@ -236,6 +239,50 @@ def load_method(spec: str, name: str | None = None, given: PolicySpec | None = N
     source = {"path": display_path(path), "algo": resolved.algo, "env": kwargs, "settings_from": origin,
               "algo_from": algo_from}
     return Method(name or path.stem, kwargs, model, source)
+
+
+def is_exported(path: Path) -> bool:
+    """Whether ``path`` is a policy of ``train --backend rllib``: an exported TorchScript
+    ``.pt`` or an RLlib checkpoint directory."""
+    return path.suffix == ".pt" or (path.is_dir() and (path / "rllib_checkpoint.json").is_file())
+
+
+def _env_kwargs(spec: PolicySpec) -> dict[str, Any]:
+    kwargs: dict[str, Any] = {"action_layer": spec.layer}
+    if spec.layer == "residual":
+        kwargs.update({k: getattr(spec, k) for k in _RESIDUAL_ONLY if getattr(spec, k) is not None})
+    return kwargs
+
+
+def _load_exported(path: Path, name: str | None, given: PolicySpec) -> Method:
+    """A ``train --backend rllib`` policy: the sidecar beside it (``final_model.json``,
+    ``checkpoint.json``) is required, as it alone says where the policy acts."""
+    if not path.exists():
+        raise UsageError(f"no policy {str(path)!r}")
+    if not path.with_suffix(".json").is_file():
+        raise UsageError(f"{path} has no sidecar {path.with_suffix('.json').name} (written by formation-env "
+                         "train --backend rllib beside its policy)")
+    resolved, origin = _resolve(path, given)
+    kwargs = _env_kwargs(resolved)
+    try:
+        env = make_vec_env(1, **kwargs)
+    except (FormationEnvError, TypeError, ValueError) as exc:
+        raise UsageError(f"{origin}: {exc}") from exc
+    from agents.exported import load_torch_policy
+
+    try:
+        model = load_torch_policy(path)
+    except FormationEnvError:
+        raise
+    except Exception as exc:  # a truncated or foreign file: whatever torch / RLlib raise
+        raise UsageError(f"cannot load policy {path}: {type(exc).__name__}: {exc}") from exc
+    _check_spaces(model, env, path, resolved.layer, origin)
+    if resolved.layer == "residual":
+        kwargs.update(residual_base=env.core.residual_base, residual_scale=env.core.residual_scale.tolist())
+    kind = "rllib checkpoint" if path.is_dir() else "exported torch policy"
+    source = {"path": display_path(path), "algo": resolved.algo, "kind": kind, "env": kwargs,
+              "settings_from": origin}
+    return Method(name or (path.parent.name if path.is_dir() else path.stem), kwargs, model, source)
 
 
 _PROJECT = Path(__file__).resolve().parents[1]

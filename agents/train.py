@@ -3,6 +3,7 @@
     formation-env train --algo ppo --layer residual [--timesteps N] [--seed S] [--out DIR]
                         [--config FILE.json] [--num-envs N] [--eval-every N] [--scenario NAME]
                         [--residual-base B] [--residual-scale U W] [--overwrite] [--progress]
+                        [--backend rllib [--num-env-runners K] [--address ADDR]]
 
 The policy is shared by the three robots (each robot one VecEnv slot, see
 formation_env.envs.sb3). It trains on the ``train`` scenario (random trajectories and shapes,
@@ -20,6 +21,9 @@ JSON (docs/sidecar.md: algorithm, layer and env settings, command, config, versi
 model's timesteps, the validations so far), written just before its zip, so that any model
 of the run can be evaluated. Every file is written atomically. Ctrl-C stops cleanly: the
 model so far is saved as ``final_model.zip`` (sidecar ``"interrupted": true``), exit 130.
+
+``--backend rllib``: the same config through Ray RLlib's PPO instead (the ``ray`` extra;
+outputs and the settings mapping: :mod:`agents.rllib_train`).
 """
 
 from __future__ import annotations
@@ -28,173 +32,40 @@ import argparse
 import contextlib
 import copy
 import dataclasses
-import inspect
 import math
-import platform
-import shlex
-import shutil
 import signal
-import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Collection, Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
+from agents.runs import (
+    ALGO_DEFAULTS,
+    LAYERS,
+    VALIDATION_SEED,
+    TrainConfig,
+    check_run_dir,
+    empty_run_dir,
+    sidecar,
+)
 from formation_env.cli import (
     MAX_COUNT,
     UsageError,
     at_least,
-    check_output_dir,
     command_parser,
     positive_number,
     read_json_object,
 )
 from formation_env.errors import ConfigError, FormationEnvError
 from formation_env.files import atomic_path, atomic_write_json, finite_or_none
-from formation_env.validation import config_int, config_real
 
 __all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", "algo_class", "check_choice",
            "main", "train"]
 
-VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
-LAYERS = ("compensation", "residual")
-#: TrainConfig's integer fields and their minimum (checkpoints 0: none).
-_COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
-           "checkpoints": 0, "torch_threads": 1}
-#: SB3 arguments train() sets itself (from the config's own fields, or fixed).
-_SET_BY_TRAIN = frozenset({"policy", "env", "seed", "device", "verbose", "tensorboard_log",
-                           "_init_setup_model"})
-
-
-def _check_keywords(label: str, given: dict[str, Any], func: Callable, owner: str,
-                    reserved: Collection[str] = ()) -> None:
-    """ConfigError unless every key of ``given`` is a keyword argument of ``func``."""
-    params = inspect.signature(func).parameters
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return  # takes anything
-    known = [n for n in params if n != "self" and n not in reserved]
-    taken = sorted(set(given) & set(reserved))
-    if taken:
-        raise ConfigError(f"{label}: {', '.join(taken)} set by formation-env train, not here")
-    unknown = sorted(set(given) - set(known))
-    if unknown:
-        raise ConfigError(f"{label}: {owner} has no argument(s) {', '.join(unknown)}; "
-                          f"known: {', '.join(known)}")
-
-
-@dataclass
-class TrainConfig:
-    """Everything a training run depends on (written to the sidecar)."""
-
-    algo: str = "ppo"
-    layer: str = "residual"
-    timesteps: int = 3_000_000  # robot-slot steps (3 per formation step)
-    num_envs: int = 16  # formations per VecEnv (48 slots)
-    seed: int = 0
-    scenario: str = "train"
-    residual_base: str = "adaptive"
-    residual_scale: tuple[float, float] = (0.2, 0.5)
-    eval_every: int = 100_000  # slot steps
-    eval_episodes: int = 8  # formations per evaluation
-    checkpoints: int = 4  # evenly spaced over the run; 0: none
-    torch_threads: int = 1
-    # RewardWeights overrides. Default: velocity tracking weighted 1.0 (not the env's 0.1):
-    # the compensation layer's job is tracking v_d, and with 0.1 a 3M-step residual run
-    # did not beat its untrained start on the validation seeds (7.675 vs 7.668 IAE_P+IAE_S).
-    reward: dict[str, float] = field(default_factory=lambda: {"velocity": 1.0})
-    algo_kwargs: dict[str, Any] = field(default_factory=dict)
-
-    def env_kwargs(self) -> dict[str, Any]:
-        from formation_env.envs.core import RewardWeights
-
-        kw: dict[str, Any] = {"scenario": self.scenario, "action_layer": self.layer,
-                              "reward": RewardWeights(**self.reward)}
-        if self.layer == "residual":
-            kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
-        return kw
-
-    def validated(self) -> TrainConfig:
-        """This config with its counts as ints, or ConfigError naming the first field of a
-        wrong type or out of range (unknown reward keys and SB3 arguments included)."""
-        from formation_env.compensation import COMPENSATORS
-        from formation_env.envs.core import RewardWeights
-        from formation_env.envs.scenarios import SCENARIOS
-
-        for name, known in (("algo", ALGO_DEFAULTS), ("layer", LAYERS), ("scenario", SCENARIOS),
-                            ("residual_base", COMPENSATORS)):
-            check_choice(name, getattr(self, name), known)
-        counts = {name: config_int(getattr(self, name), name, low=low) for name, low in _COUNTS.items()}
-        if counts["seed"] >= 2**32:  # SB3 seeds numpy's global generator with it
-            raise ConfigError(f"seed must be < 2**32, got {self.seed}")
-        scale = self.residual_scale
-        if not isinstance(scale, (list, tuple)) or len(scale) != 2:
-            raise ConfigError(f"residual_scale must be 2 numbers [m/s, rad/s], got {scale!r}")
-        scale = tuple(config_real(v, f"residual_scale[{i}]", low=0.0, strict=True)
-                      for i, v in enumerate(scale))
-        weights = [f.name for f in dataclasses.fields(RewardWeights)]
-        if not isinstance(self.reward, dict):
-            raise ConfigError(f"reward must be an object of RewardWeights fields ({', '.join(weights)}), "
-                              f"got {type(self.reward).__name__} {self.reward!r}")
-        unknown = sorted(set(self.reward) - set(weights))
-        if unknown:
-            raise ConfigError(f"unknown reward key(s) {', '.join(unknown)}; known: {', '.join(weights)}")
-        reward = {k: config_real(v, f"reward.{k}", low=0.0) for k, v in self.reward.items()}
-        cls = algo_class(self.algo)
-        if not isinstance(self.algo_kwargs, dict):
-            raise ConfigError(f"algo_kwargs must be an object of {cls.__name__} arguments, "
-                              f"got {type(self.algo_kwargs).__name__} {self.algo_kwargs!r}")
-        _check_keywords("algo_kwargs", self.algo_kwargs, cls.__init__, cls.__name__, _SET_BY_TRAIN)
-        policy_kwargs = self.algo_kwargs.get("policy_kwargs", {})
-        if not isinstance(policy_kwargs, dict):
-            raise ConfigError(f"algo_kwargs.policy_kwargs must be an object, got {policy_kwargs!r}")
-        policy = cls.policy_aliases["MlpPolicy"]
-        _check_keywords("algo_kwargs.policy_kwargs", policy_kwargs, policy.__init__, policy.__name__,
-                        ("observation_space", "action_space", "lr_schedule"))
-        return dataclasses.replace(self, residual_scale=scale, reward=reward, **counts)
-
-
-#: Defaults per algorithm. PPO: a small initial std (log_std -1, std 0.37 of the action
-#: range) so that the untrained residual starts near the base controller (residual policy
-#: learning starts from the base; SB3 already initialises the mean head near 0), gamma 0.95
-#: (a 2 s horizon for a velocity-tracking layer), 2 x 64 tanh layers.
-ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
-    "ppo": {"n_steps": 256, "batch_size": 1536, "n_epochs": 5, "learning_rate": 3e-4,
-            "gamma": 0.95, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-            "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64, 64]}},
-    "sac": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.95,
-            "train_freq": 1, "gradient_steps": 1, "learning_starts": 5_000,
-            "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64, 64]}},
-}
-
-
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import stable_baselines3
-    import torch
-
-    import formation_env
-
-    out = {"python": platform.python_version(), "formation_env": formation_env.__version__,
-           "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
-           "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
-    try:
-        out["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                           cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return out
-
-
-def sidecar(cfg: TrainConfig, command: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The run's record written beside each of its models: format, command, config,
-    versions, seed (and ``extra``); :class:`_Sidecars` adds each model's own fields."""
-    return {"format": SIDECAR_FORMAT, "command": "formation-env train " + shlex.join(command),
-            "config": dataclasses.asdict(cfg), "versions": _versions(), "seed": cfg.seed, **(extra or {})}
+_check_run_dir, _empty_run_dir = check_run_dir, empty_run_dir  # TEMP-ALIAS (sweep)
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -247,29 +118,6 @@ class _Sidecars:
         """The sidecar, then the zip (each atomically): a zip never lacks its sidecar."""
         self.write(path, kind, model.num_timesteps, **extra)
         save_model(model, path)
-
-
-def _check_run_dir(out: Path, overwrite: bool) -> None:
-    """UsageError unless ``out`` can be a fresh run directory (with ``overwrite``: emptied)."""
-    check_output_dir(out, "--out")
-    if not out.is_dir() or not any(out.iterdir()):
-        return
-    if not overwrite:
-        raise UsageError(f"--out {out} is not empty; pass --overwrite to delete its contents first, "
-                         "or choose another directory (two runs' models, checkpoints and logs would mix)")
-    target, here = out.resolve(), Path.cwd().resolve()
-    if target == Path.home().resolve() or target in (here, *here.parents):
-        raise UsageError(f"--overwrite would empty {out}: the current directory, a parent of it or "
-                         "the home directory; give the run its own directory")
-
-
-def _empty_run_dir(out: Path, overwrite: bool) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    for child in out.iterdir() if overwrite else ():
-        if child.is_dir() and not child.is_symlink():
-            shutil.rmtree(child)
-        else:
-            child.unlink()
 
 
 def _monitored(venv: Any) -> Any:
@@ -406,7 +254,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
 
     log = log or (lambda line: None)
     cfg = cfg.validated()
-    _check_run_dir(out, overwrite)
+    check_run_dir(out, overwrite)
     try:
         venv = _monitored(make_vec_env(cfg.num_envs, **cfg.env_kwargs()))
     except (FormationEnvError, ValueError) as exc:
@@ -426,7 +274,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     if budget != cfg.timesteps:
         log(f"timesteps {cfg.timesteps} rounded up to {budget}: whole SB3 collection rounds of {size} "
             "slot steps (it stops only between them)")
-    _empty_run_dir(out, overwrite)
+    empty_run_dir(out, overwrite)
     sidecars = _Sidecars(sidecar(cfg, command or [], {
         # the defaults as they were for this run, so the record survives a change of defaults
         "resolved": {"algo_kwargs": kwargs, "reward": dataclasses.asdict(cfg.env_kwargs()["reward"])}}))
@@ -502,7 +350,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="output directory, new or empty (default: runs/ALGO_LAYER_sSEED)")
     p.add_argument("--overwrite", action="store_true", help="delete the contents of a non-empty --out first")
     p.add_argument("--progress", action="store_true", help="show a progress bar (tqdm, rich)")
+    p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3",
+                   help="sb3 (default) or rllib: PPO through Ray RLlib (ray extra; agents/rllib_train.py)")
+    p.add_argument("--num-env-runners", type=at_least(0, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
+                   metavar="K", help="--backend rllib: remote env runners sampling in parallel (default 1)")
+    p.add_argument("--address", default=argparse.SUPPRESS,
+                   help="--backend rllib: the Ray cluster to join (ray start --head prints it; default: a "
+                   "local Ray for this run)")
     args = p.parse_args(argv)
+    rllib_only = [f for f, n in (("--num-env-runners", "num_env_runners"), ("--address", "address"))
+                  if hasattr(args, n)]
+    if rllib_only and args.backend != "rllib":
+        raise UsageError(f"{' and '.join(rllib_only)}: for --backend rllib only")
+    if args.backend == "rllib" and args.progress:
+        raise UsageError("--progress: for --backend sb3 only (RLlib reports per training iteration)")
     config = getattr(args, "config", None)
     data = read_json_object(config, "--config") if config else {}
     unknown = sorted(set(data) - {f.name for f in dataclasses.fields(TrainConfig)})
@@ -518,6 +379,14 @@ def main(argv: list[str] | None = None) -> int:
     if residual_flags and cfg.layer != "residual":
         raise UsageError(f"{' and '.join(residual_flags)}: for --layer residual only, not {cfg.layer}")
     out = getattr(args, "out", None) or Path("runs") / f"{cfg.algo}_{cfg.layer}_s{cfg.seed}"
+    if args.backend == "rllib":
+        from agents.rllib_train import train_rllib
+
+        export = train_rllib(cfg, out, argv, num_env_runners=getattr(args, "num_env_runners", 1),
+                             address=getattr(args, "address", None), overwrite=args.overwrite, log=print)
+        print(f"policy: {export} (sidecar {export.with_suffix('.json')}); RLlib checkpoint: "
+              f"{export.parent / 'checkpoint'}")
+        return 0
     try:
         best = train(cfg, out, argv, progress=args.progress, overwrite=args.overwrite, log=print)
     except TrainingInterrupted as stop:

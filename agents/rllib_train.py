@@ -1,0 +1,199 @@
+"""PPO through Ray RLlib: ``formation-env train --backend rllib [--num-env-runners K]
+[--address ADDR]`` (the ``ray`` extra).
+
+The same scenarios, layers, reward and budget as the SB3 trainer (:class:`TrainConfig`:
+``timesteps`` are robot-slot steps, 3 per formation step), one policy shared by the robots
+(:mod:`formation_env.rllib`). SB3's PPO settings (``ALGO_DEFAULTS["ppo"]`` and the
+config's ``algo_kwargs``) map onto RLlib's: ``n_steps`` x ``num_envs`` formation steps per
+training batch (``train_batch_size_per_learner``, ``rollout_fragment_length = n_steps``),
+``batch_size`` -> ``minibatch_size``, ``n_epochs`` -> ``num_epochs``, ``learning_rate``
+-> ``lr``, ``gamma``, ``gae_lambda`` -> ``lambda_``, ``clip_range`` -> ``clip_param``,
+``ent_coef`` -> ``entropy_coeff``, ``vf_coef`` -> ``vf_loss_coeff``, ``max_grad_norm`` ->
+``grad_clip``, ``policy_kwargs.net_arch`` -> ``fcnet_hiddens`` (tanh, as SB3's MlpPolicy);
+``log_std_init`` has no counterpart in RLlib's default module and is recorded as unmapped.
+Any other SB3 argument is a ConfigError (it would silently not apply).
+
+Outputs in DIR: ``checkpoint/`` (the RLlib Algorithm checkpoint: ``Algorithm.from_checkpoint``
+resumes it; ``evaluate`` loads its shared module, with Ray installed) and its sidecar
+``checkpoint.json``; ``final_model.pt``, the deterministic policy exported as TorchScript
+(observations -> clipped mean action: only torch needed to run it; ``evaluate`` and
+``benchmark --policy`` load it) and its sidecar ``final_model.json``. The validation is
+the SB3 trainer's (seeds from 500,000), at step 0 and at the end. With ``--address`` the
+run joins that Ray cluster (``ray start --head`` / ``ray start --address``); otherwise a
+local Ray starts for it and stops after.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.exported import TorchPolicy, actor, export_policy
+from agents.runs import ALGO_DEFAULTS, VALIDATION_SEED, TrainConfig, check_run_dir, empty_run_dir, sidecar
+from formation_env.errors import ConfigError
+from formation_env.files import atomic_write_json, finite_or_none
+
+__all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "ppo_config", "train_rllib"]
+
+EXPORT_NAME = "final_model.pt"
+CHECKPOINT_NAME = "checkpoint"
+#: SB3 PPO argument -> RLlib PPOConfig.training argument
+_TRAINING = {"learning_rate": "lr", "gamma": "gamma", "gae_lambda": "lambda_", "clip_range": "clip_param",
+             "ent_coef": "entropy_coeff", "vf_coef": "vf_loss_coeff", "max_grad_norm": "grad_clip",
+             "batch_size": "minibatch_size", "n_epochs": "num_epochs"}
+_UNMAPPED_POLICY = ("log_std_init",)  # recorded, not applied
+
+
+def _require_ray() -> Any:
+    try:
+        import ray
+        import ray.rllib  # noqa: F401
+    except ImportError as exc:
+        raise ConfigError("--backend rllib needs Ray RLlib: pip install 'formation-env[ray]'") from exc
+    return ray
+
+
+def _settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
+    """(RLlib training arguments, model config, unmapped SB3 settings) of ``cfg``; ConfigError
+    for an algorithm other than PPO or an SB3 argument with no RLlib counterpart."""
+    if cfg.algo != "ppo":
+        raise ConfigError(f"--backend rllib trains ppo only, not {cfg.algo}")
+    kwargs = {**ALGO_DEFAULTS["ppo"], **cfg.algo_kwargs}
+    policy = dict(kwargs.pop("policy_kwargs", {}))
+    n_steps = kwargs.pop("n_steps", 2048)
+    unknown = sorted(set(kwargs) - set(_TRAINING))
+    unknown += sorted(f"policy_kwargs.{k}" for k in set(policy) - {"net_arch", *_UNMAPPED_POLICY})
+    if unknown:
+        raise ConfigError(f"algo_kwargs {', '.join(unknown)}: no RLlib counterpart in --backend rllib "
+                          f"(mapped: n_steps, {', '.join(_TRAINING)}, policy_kwargs.net_arch)")
+    training = {_TRAINING[k]: v for k, v in kwargs.items()}
+    training["train_batch_size_per_learner"] = int(n_steps) * cfg.num_envs
+    # RLlib counts this batch in formation (env) steps but checks the minibatch (robot
+    # steps of the shared module) against it: keep the minibatch within it
+    training["minibatch_size"] = min(int(training.get("minibatch_size", 128)), int(n_steps) * cfg.num_envs)
+    training["rollout_fragment_length"] = int(n_steps)
+    model = {"fcnet_hiddens": list(policy.get("net_arch", [64, 64])), "fcnet_activation": "tanh"}
+    unmapped = [f"policy_kwargs.{k}" for k in _UNMAPPED_POLICY if k in policy]
+    return training, model, unmapped
+
+
+def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
+    """The RLlib PPOConfig of ``cfg`` (see the module docstring for the mapping), the env
+    registered under :data:`formation_env.rllib.ENV_NAME`, seeded ``cfg.seed``."""
+    _require_ray()
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    from formation_env import rllib
+
+    training, model, _ = _settings(cfg)
+    fragment = training.pop("rollout_fragment_length")
+    rllib.register()
+    return (PPOConfig()
+            .environment(rllib.ENV_NAME, env_config=cfg.env_kwargs())
+            .env_runners(num_env_runners=num_env_runners, rollout_fragment_length=fragment)
+            .multi_agent(**rllib.multi_agent())
+            .training(**training)
+            .rl_module(model_config=model)
+            .debugging(seed=cfg.seed))
+
+
+def _validate(cfg: TrainConfig, policy: TorchPolicy) -> dict[str, float | None]:
+    from agents.evaluation import Method, rollout
+
+    env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
+    runs = rollout(Method("validation", env_kwargs, policy), cfg.scenario, cfg.eval_episodes, VALIDATION_SEED)
+    out = {k: finite_or_none(float(np.mean(runs[k]))) for k in ("return", "IAE_P", "IAE_S")}
+    return {"mean_reward": out["return"], "IAE_P": out["IAE_P"], "IAE_S": out["IAE_S"],
+            "failure_rate": float(np.mean(runs["failure"]))}
+
+
+def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, num_env_runners: int = 1,
+                address: str | None = None, overwrite: bool = False,
+                log: Callable[[str], None] | None = None) -> Path:
+    """Run one RLlib PPO training (see the module docstring); returns the exported policy's
+    path. Config, env settings and ``out`` are checked before anything is written."""
+    log = log or (lambda line: None)
+    cfg = cfg.validated()
+    if not isinstance(num_env_runners, int) or num_env_runners < 0:
+        raise ConfigError(f"num_env_runners must be an integer >= 0, got {num_env_runners!r}")
+    _, _, unmapped = _settings(cfg)
+    check_run_dir(out, overwrite)
+    from formation_env.envs.sb3 import make_vec_env
+
+    obs_dim = int(make_vec_env(1, **cfg.env_kwargs()).observation_space.shape[0])  # checks the settings
+    ray = _require_ray()
+    config = ppo_config(cfg, num_env_runners)
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        empty_run_dir(out, overwrite)
+        try:
+            algo = config.build_algo()
+        except ValueError as exc:  # RLlib's own check of the settings
+            raise ConfigError(f"RLlib rejected the settings: {exc}") from exc
+        batch = 3 * config.train_batch_size_per_learner  # robot-slot steps per iteration
+        iterations = max(1, math.ceil(cfg.timesteps / batch))
+        if iterations * batch != cfg.timesteps:
+            log(f"timesteps {cfg.timesteps} rounded up to {iterations * batch}: whole RLlib training "
+                f"batches of {batch} robot-slot steps")
+        from formation_env.rllib import SHARED_POLICY
+
+        export = out / EXPORT_NAME
+
+        def policy() -> TorchPolicy:  # the module as it is now, in memory
+            return TorchPolicy(actor(algo.get_module(SHARED_POLICY), obs_dim), obs_dim)
+
+        evaluations = [{"timesteps": 0, **_validate(cfg, policy())}]
+        log(_eval_line(evaluations[-1], cfg))
+        start, timers = time.perf_counter(), {"sample_s": 0.0, "learn_s": 0.0, "iteration_s": 0.0}
+        steps = 0
+        for _ in range(iterations):
+            t = time.perf_counter()
+            result = algo.train()
+            timers["iteration_s"] += time.perf_counter() - t
+            raw = result.get("timers", {})
+            timers["sample_s"] += float(raw.get("env_runner_sampling_timer", 0.0))
+            timers["learn_s"] += float(raw.get("learner_update_timer", 0.0))
+            steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
+        minutes = (time.perf_counter() - start) / 60
+        tmp = out / f".{CHECKPOINT_NAME}.tmp"  # whole or not at all: renamed once written
+        algo.save_to_path(str(tmp.resolve()))
+        evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
+        log(_eval_line(evaluations[-1], cfg))
+        module = algo.get_module(SHARED_POLICY)
+        algo.stop()
+    except BaseException:
+        shutil.rmtree(out / f".{CHECKPOINT_NAME}.tmp", ignore_errors=True)
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+    training, model, _ = _settings(cfg)
+    record = sidecar(cfg, command or [], {
+        "backend": "rllib", "rllib": {"version": ray.__version__, "num_env_runners": num_env_runners,
+                                      "address": address, "training": training, "model_config": model,
+                                      "unmapped": unmapped, "iterations": iterations},
+        "evaluations": evaluations, "train_minutes": round(minutes, 2), "timesteps_done": steps,
+        # the wall-clock split of algo.train() (RLlib's own timers): sampling vs the learner
+        "timers": {k: round(v, 3) for k, v in timers.items()}})
+    atomic_write_json(out / f"{CHECKPOINT_NAME}.json", {**record, "model": {"kind": "checkpoint",
+                                                                          "timesteps": steps}})
+    os.replace(out / f".{CHECKPOINT_NAME}.tmp", out / CHECKPOINT_NAME)
+    # each sidecar before its model, as the SB3 trainer: a model never lacks its sidecar
+    atomic_write_json(export.with_suffix(".json"), {**record, "model": {"kind": "final", "timesteps": steps}})
+    export_policy(module, obs_dim, export)
+    return export
+
+
+def _eval_line(e: dict[str, Any], cfg: TrainConfig) -> str:
+    iae = (e["IAE_P"] or math.nan) + (e["IAE_S"] or math.nan)
+    return (f"eval @ {e['timesteps']}: mean return {e['mean_reward'] or math.nan:.4g}; IAE_P+IAE_S {iae:.4g} "
+            f"({cfg.eval_episodes} validation seed{'s' if cfg.eval_episodes > 1 else ''})")
