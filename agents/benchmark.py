@@ -41,6 +41,7 @@ from agents.evaluation import (
     Method,
     PolicySpec,
     flag,
+    is_exported,
     load_method,
     paired_differences,
     rollout,
@@ -224,8 +225,9 @@ def parse_policies(entries: list[str]) -> dict[str, Path]:
                              "choose another name")
         if name in policies:
             raise UsageError(f"--policy {name} given twice; each NAME once")
-        if not Path(path).is_file():
-            raise UsageError(f"--policy {entry!r}: no such file {path} (an SB3 model zip)")
+        if not (Path(path).is_file() or is_exported(Path(path))):
+            raise UsageError(f"--policy {entry!r}: no such file {path} (an SB3 model zip, an exported .pt "
+                             "or an RLlib checkpoint directory)")
         policies[name] = Path(path)
     return policies
 
@@ -233,7 +235,8 @@ def parse_policies(entries: list[str]) -> dict[str, Path]:
 def main(argv: list[str] | None = None) -> int:
     p = command_parser("formation-env benchmark", __doc__.split("\n")[0])
     p.add_argument("--policy", action="append", metavar="NAME=PATH", default=argparse.SUPPRESS,
-                   help="repeatable: also benchmark the SB3 zip PATH as method NAME (default: none)")
+                   help="repeatable: also benchmark the policy PATH (SB3 zip, or train --backend rllib's "
+                   ".pt or checkpoint) as method NAME (default: none)")
     p.add_argument("--no-shipped", action="store_true", help="leave out the shipped learned policies")
     p.add_argument("--scenario", action="append", choices=SCENARIOS, default=argparse.SUPPRESS,
                    help="repeatable: run only these (default: all; the first 2 with --quick)")

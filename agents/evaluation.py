@@ -33,8 +33,8 @@ from formation_env.envs.action_layers import ACTION_LAYERS
 from formation_env.envs.sb3 import make_vec_env
 from formation_env.errors import FormationEnvError
 
-__all__ = ["BASELINES", "PAIRED_METRICS", "TEST_SEED0", "Method", "PolicySpec", "flag", "load_method",
-           "paired_differences", "read_sidecar", "rollout", "zip_algorithms"]
+__all__ = ["BASELINES", "PAIRED_METRICS", "TEST_SEED0", "Method", "PolicySpec", "flag", "is_exported",
+           "load_method", "paired_differences", "read_sidecar", "rollout", "zip_algorithms"]
 
 #: the baselines: the paper's compensators by name (the registry's names)
 BASELINES = COMPENSATORS.names

@@ -40,7 +40,8 @@ from agents.runs import ALGO_DEFAULTS, VALIDATION_SEED, TrainConfig, check_run_d
 from formation_env.errors import ConfigError
 from formation_env.files import atomic_write_json, finite_or_none
 
-__all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "ppo_config", "train_rllib"]
+__all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "timer_coefficients",
+           "train_rllib"]
 
 EXPORT_NAME = "final_model.pt"
 CHECKPOINT_NAME = "checkpoint"
@@ -104,6 +105,41 @@ def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
             .debugging(seed=cfg.seed))
 
 
+#: RLlib's timers of one ``algo.train()`` (keys of ``result["timers"]``)
+TIMERS = ("training_iteration", "env_runner_sampling_timer", "learner_update_timer")
+
+
+def timer_coefficients(algo: Any) -> dict[str, float | None]:
+    """Each of :data:`TIMERS`' EMA coefficient in the algorithm's metrics logger, None for a
+    timer that is not an EMA. In Ray 2.61 ``result["timers"]`` are exponential moving
+    averages over the iterations (``MetricsLogger.log_time``: ``reduce="ema"``,
+    ``ema_coeff=0.01``, never reset), not the iteration's own values. Private API: a
+    version without it gives None (values taken as they are)."""
+    out: dict[str, float | None] = {}
+    for key in TIMERS:
+        try:
+            stats = algo.metrics._get_key(("timers", key))
+        except Exception:  # another version may differ
+            stats = None
+        coeff = getattr(stats, "_ema_coeff", None)
+        out[key] = float(coeff) if coeff is not None and getattr(stats, "_window", None) is None else None
+    return out
+
+
+def per_iteration(raw: dict[str, float], prev: dict[str, float], coeffs: dict[str, float | None]
+                  ) -> dict[str, float]:
+    """Each timer's value for the last iteration, backed out of its EMA now (``raw``) and one
+    iteration before (``prev``, empty for the first: its EMA is its value):
+    x_t = (ema_t - (1 - c) ema_{t-1}) / c."""
+    out = {}
+    for key in TIMERS:
+        if key in raw:
+            c = coeffs.get(key)
+            out[key] = (float(raw[key]) if c is None or key not in prev
+                        else (float(raw[key]) - (1.0 - c) * float(prev[key])) / c)
+    return out
+
+
 def _validate(cfg: TrainConfig, policy: TorchPolicy) -> dict[str, float | None]:
     from agents.evaluation import Method, rollout
 
@@ -132,7 +168,9 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     config = ppo_config(cfg, num_env_runners)
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        # "local": a fresh Ray for this run; ray.init() without an address would join a
+        # cluster started by `ray start` on this machine, unasked
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
     try:
         empty_run_dir(out, overwrite)
         try:
@@ -154,14 +192,17 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
         evaluations = [{"timesteps": 0, **_validate(cfg, policy())}]
         log(_eval_line(evaluations[-1], cfg))
         start, timers = time.perf_counter(), {"sample_s": 0.0, "learn_s": 0.0, "iteration_s": 0.0}
-        steps = 0
+        steps, prev, coeffs = 0, {}, None
         for _ in range(iterations):
             t = time.perf_counter()
             result = algo.train()
             timers["iteration_s"] += time.perf_counter() - t
-            raw = result.get("timers", {})
-            timers["sample_s"] += float(raw.get("env_runner_sampling_timer", 0.0))
-            timers["learn_s"] += float(raw.get("learner_update_timer", 0.0))
+            raw = dict(result.get("timers", {}))
+            coeffs = coeffs or timer_coefficients(algo)
+            now = per_iteration(raw, prev, coeffs)
+            prev = raw
+            timers["sample_s"] += now.get("env_runner_sampling_timer", 0.0)
+            timers["learn_s"] += now.get("learner_update_timer", 0.0)
             steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
         minutes = (time.perf_counter() - start) / 60
         tmp = out / f".{CHECKPOINT_NAME}.tmp"  # whole or not at all: renamed once written

@@ -44,6 +44,20 @@ def test_settings_without_an_rllib_counterpart_are_errors(cfg: TrainConfig, matc
         _settings(cfg)
 
 
+def test_per_iteration_timers_are_backed_out_of_rllibs_moving_averages() -> None:
+    from agents.rllib_train import per_iteration
+
+    c, values, ema, prev = 0.01, [20.0, 10.0, 5.0], None, {}
+    coeffs = {"training_iteration": c, "learner_update_timer": None}
+    for x in values:  # RLlib's EMA: the first value as it is, then (1 - c) ema + c x
+        ema = x if ema is None else (1 - c) * ema + c * x
+        raw = {"training_iteration": ema, "learner_update_timer": 2 * x}
+        got = per_iteration(raw, prev, coeffs)
+        assert got["training_iteration"] == pytest.approx(x, rel=1e-9)
+        assert got["learner_update_timer"] == 2 * x  # not an EMA: as it is
+        prev = raw
+
+
 @pytest.mark.parametrize("args, match", [
     (["--num-env-runners", "2"], "--num-env-runners: for --backend rllib only"),
     (["--address", "auto"], "--address: for --backend rllib only"),
@@ -71,7 +85,7 @@ def test_an_exported_policy_needs_its_sidecar(tmp_path: Path) -> None:
 def ray_local():
     ray = pytest.importorskip("ray")
     pytest.importorskip("ray.rllib")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
@@ -121,6 +135,8 @@ def test_rllib_training_writes_a_checkpoint_and_an_exported_policy(rllib_run: Pa
     assert side["backend"] == "rllib" and side["config"]["layer"] == "residual"
     assert side["timesteps_done"] == 6144 and side["rllib"]["iterations"] == 2
     assert side["rllib"]["num_env_runners"] == 1
+    t = side["timers"]  # per-iteration values summed (not RLlib's EMAs): within the wall time
+    assert 0 < t["sample_s"] and 0 < t["learn_s"] and t["sample_s"] + t["learn_s"] <= 1.01 * t["iteration_s"]
     assert [e["timesteps"] for e in side["evaluations"]] == [0, 6144]
     assert json.loads((out / "checkpoint.json").read_text())["model"]["kind"] == "checkpoint"
 
@@ -156,3 +172,12 @@ def test_evaluate_command_takes_the_exported_policy(rllib_run: Path,
                                                     capsys: pytest.CaptureFixture[str]) -> None:
     assert cli(["evaluate", str(rllib_run / "final_model.pt"), "--scenario", "paper", "--seeds", "1"]) == 0
     assert "| paper | final_model |" in capsys.readouterr().out
+
+
+def test_benchmark_takes_the_exported_policy(rllib_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    assert cli(["benchmark", "--policy", f"rl={rllib_run / 'final_model.pt'}", "--no-shipped", "--scenario",
+                "paper", "--seeds", "1", "--no-figures", "--out", str(tmp_path), "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert {r["method"] for r in data["results"]} == {"none", "fixed", "adaptive", "rl"}
+    assert data["methods"]["rl"]["kind"] == "exported torch policy"
