@@ -32,6 +32,7 @@ _COMMANDS = {
     "train": ("agents.train", "train a learned compensation layer (SB3 PPO/SAC)"),
     "evaluate": ("agents.benchmark:main_evaluate", "roll a baseline or any SB3 policy zip over scenarios"),
     "benchmark": ("agents.benchmark", "learned (shipped, yours) vs adaptive compensation, unseen scenarios"),
+    "sweep": ("agents.sweep", "Ray Tune over seeds x hyperparameters, one table (the ray extra)"),
     "warmup": ("agents.warmup", "compile and cache every kernel once (after install, before workers)"),
 }
 

@@ -40,8 +40,8 @@ from agents.runs import ALGO_DEFAULTS, VALIDATION_SEED, TrainConfig, check_run_d
 from formation_env.errors import ConfigError
 from formation_env.files import atomic_write_json, finite_or_none
 
-__all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "timer_coefficients",
-           "train_rllib"]
+__all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "require_ray",
+           "rllib_settings", "timer_coefficients", "train_rllib"]
 
 EXPORT_NAME = "final_model.pt"
 CHECKPOINT_NAME = "checkpoint"
@@ -52,7 +52,7 @@ _TRAINING = {"learning_rate": "lr", "gamma": "gamma", "gae_lambda": "lambda_", "
 _UNMAPPED_POLICY = ("log_std_init",)  # recorded, not applied
 
 
-def _require_ray() -> Any:
+def require_ray() -> Any:
     try:
         import ray
         import ray.rllib  # noqa: F401
@@ -61,7 +61,7 @@ def _require_ray() -> Any:
     return ray
 
 
-def _settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
+def rllib_settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
     """(RLlib training arguments, model config, unmapped SB3 settings) of ``cfg``; ConfigError
     for an algorithm other than PPO or an SB3 argument with no RLlib counterpart."""
     if cfg.algo != "ppo":
@@ -88,12 +88,12 @@ def _settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], list[st
 def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
     """The RLlib PPOConfig of ``cfg`` (see the module docstring for the mapping), the env
     registered under :data:`formation_env.rllib.ENV_NAME`, seeded ``cfg.seed``."""
-    _require_ray()
+    require_ray()
     from ray.rllib.algorithms.ppo import PPOConfig
 
     from formation_env import rllib
 
-    training, model, _ = _settings(cfg)
+    training, model, _ = rllib_settings(cfg)
     fragment = training.pop("rollout_fragment_length")
     rllib.register()
     return (PPOConfig()
@@ -159,12 +159,12 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     cfg = cfg.validated()
     if not isinstance(num_env_runners, int) or num_env_runners < 0:
         raise ConfigError(f"num_env_runners must be an integer >= 0, got {num_env_runners!r}")
-    _, _, unmapped = _settings(cfg)
+    _, _, unmapped = rllib_settings(cfg)
     check_run_dir(out, overwrite)
     from formation_env.envs.sb3 import make_vec_env
 
     obs_dim = int(make_vec_env(1, **cfg.env_kwargs()).observation_space.shape[0])  # checks the settings
-    ray = _require_ray()
+    ray = require_ray()
     config = ppo_config(cfg, num_env_runners)
     started = not ray.is_initialized()
     if started:
@@ -217,7 +217,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     finally:
         if started:
             ray.shutdown()
-    training, model, _ = _settings(cfg)
+    training, model, _ = rllib_settings(cfg)
     record = sidecar(cfg, command or [], {
         "backend": "rllib", "rllib": {"version": ray.__version__, "num_env_runners": num_env_runners,
                                       "address": address, "training": training, "model_config": model,

@@ -65,9 +65,6 @@ from formation_env.files import atomic_path, atomic_write_json, finite_or_none
 __all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", "algo_class", "check_choice",
            "main", "train"]
 
-_check_run_dir, _empty_run_dir = check_run_dir, empty_run_dir  # TEMP-ALIAS (sweep)
-
-
 class TrainingInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`train`; the model so far was saved as ``final`` (with its sidecar)."""
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main as cli
-from agents.rllib_train import _settings
+from agents.rllib_train import rllib_settings
 from agents.train import ALGO_DEFAULTS, TrainConfig
 from formation_env.errors import ConfigError
 
@@ -22,7 +22,7 @@ from formation_env.errors import ConfigError
 def test_sb3_settings_map_onto_rllib() -> None:
     cfg = TrainConfig(num_envs=4, algo_kwargs={"learning_rate": 1e-3,
                                                "policy_kwargs": {"net_arch": [32, 16]}})
-    training, model, unmapped = _settings(cfg)
+    training, model, unmapped = rllib_settings(cfg)
     ppo = ALGO_DEFAULTS["ppo"]
     assert training["lr"] == 1e-3 and training["gamma"] == ppo["gamma"]
     assert training["lambda_"] == ppo["gae_lambda"] and training["clip_param"] == ppo["clip_range"]
@@ -31,7 +31,7 @@ def test_sb3_settings_map_onto_rllib() -> None:
     assert training["minibatch_size"] == min(ppo["batch_size"], ppo["n_steps"] * 4)
     assert model == {"fcnet_hiddens": [32, 16], "fcnet_activation": "tanh"}
     assert unmapped == []  # the config's policy_kwargs replaced the default's log_std_init
-    assert _settings(TrainConfig())[2] == ["policy_kwargs.log_std_init"]
+    assert rllib_settings(TrainConfig())[2] == ["policy_kwargs.log_std_init"]
 
 
 @pytest.mark.parametrize("cfg, match", [
@@ -41,7 +41,7 @@ def test_sb3_settings_map_onto_rllib() -> None:
 ])
 def test_settings_without_an_rllib_counterpart_are_errors(cfg: TrainConfig, match: str) -> None:
     with pytest.raises(ConfigError, match=match):
-        _settings(cfg)
+        rllib_settings(cfg)
 
 
 def test_per_iteration_timers_are_backed_out_of_rllibs_moving_averages() -> None:
