@@ -6,7 +6,8 @@ The same scenarios, layers, reward and budget as the SB3 trainer (:class:`TrainC
 (:mod:`formation_env.rllib`). SB3's PPO settings (``ALGO_DEFAULTS["ppo"]`` and the
 config's ``algo_kwargs``) map onto RLlib's: ``n_steps`` x ``num_envs`` formation steps per
 training batch (``train_batch_size_per_learner``, ``rollout_fragment_length = n_steps``),
-``batch_size`` -> ``minibatch_size``, ``n_epochs`` -> ``num_epochs``, ``learning_rate``
+``batch_size`` -> ``minibatch_size``, the ``num_envs`` formations split over the env runners
+(``num_envs_per_env_runner``), ``n_epochs`` -> ``num_epochs``, ``learning_rate``
 -> ``lr``, ``gamma``, ``gae_lambda`` -> ``lambda_``, ``clip_range`` -> ``clip_param``,
 ``ent_coef`` -> ``entropy_coeff``, ``vf_coef`` -> ``vf_loss_coeff``, ``max_grad_norm`` ->
 ``grad_clip``, ``policy_kwargs.net_arch`` -> ``fcnet_hiddens`` (tanh, as SB3's MlpPolicy);
@@ -41,7 +42,7 @@ from formation_env.errors import ConfigError
 from formation_env.files import atomic_write_json, finite_or_none
 
 __all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "require_ray",
-           "rllib_settings", "timer_coefficients", "train_rllib"]
+           "rllib_settings", "envs_per_runner", "timer_coefficients", "train_rllib"]
 
 EXPORT_NAME = "final_model.pt"
 CHECKPOINT_NAME = "checkpoint"
@@ -85,6 +86,12 @@ def rllib_settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], li
     return training, model, unmapped
 
 
+def envs_per_runner(num_envs: int, num_env_runners: int) -> int:
+    """Formations per env runner: ``num_envs`` split over the runners (the driver samples
+    when there are none), rounded up."""
+    return max(1, math.ceil(num_envs / max(1, num_env_runners)))
+
+
 def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
     """The RLlib PPOConfig of ``cfg`` (see the module docstring for the mapping), the env
     registered under :data:`formation_env.rllib.ENV_NAME`, seeded ``cfg.seed``."""
@@ -98,7 +105,12 @@ def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
     rllib.register()
     return (PPOConfig()
             .environment(rllib.ENV_NAME, env_config=cfg.env_kwargs())
-            .env_runners(num_env_runners=num_env_runners, rollout_fragment_length=fragment)
+            # the batch's formations split over the runners, each runner stepping its share
+            # as one vector env: RLlib's per-step costs (module call, connectors) are then
+            # paid once per runner step, not per formation (2.7x the sampled rate at 16 on 1
+            # runner, benchmarks/rllib_throughput.py)
+            .env_runners(num_env_runners=num_env_runners, rollout_fragment_length=fragment,
+                         num_envs_per_env_runner=envs_per_runner(cfg.num_envs, num_env_runners))
             .multi_agent(**rllib.multi_agent())
             .training(**training)
             .rl_module(model_config=model)
@@ -106,7 +118,7 @@ def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
 
 
 #: RLlib's timers of one ``algo.train()`` (keys of ``result["timers"]``)
-TIMERS = ("training_iteration", "env_runner_sampling_timer", "learner_update_timer")
+TIMERS = ("training_iteration", "env_runner_sampling_timer", "learner_update_timer", "synch_weights")
 
 
 def timer_coefficients(algo: Any) -> dict[str, float | None]:

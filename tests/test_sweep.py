@@ -161,3 +161,10 @@ def test_a_failed_trial_fails_the_command_in_one_line(sweeps: tuple[Path, Path, 
     assert err.count("\n") == 1, err
     assert "trial 0, configuration 0 (algo_kwargs.batch_size=1) seed 0, failed: ConfigError:" in err
     assert not (tmp_path / "out" / "sweep.json").exists()
+
+
+def test_the_shipped_example_sweep_is_valid() -> None:
+    from agents.sweep import load_sweep
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "agents" / "configs" / "sweep_lr.json")
+    assert len(sweep.trials()) == 9 and sweep.backend == "sb3"
