@@ -1,8 +1,19 @@
 """Compile every kernel before the first test: on a cold cache (a fresh CI machine) the
 first compile prints one notice on stderr (formation_env._jit), which would otherwise land in
-whichever test happened to compile first, e.g. one that asserts a one-line error."""
+whichever test happened to compile first, e.g. one that asserts a one-line error.
+
+SB3's logger: a model that learns without a log folder makes one per call in the system's
+temp directory (``SB3-<date>``, ``stable_baselines3.common.logger.configure``); the tests
+point ``$SB3_LOGDIR`` into pytest's own temp directory instead, so a run leaves none."""
+
+import os
 
 import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _sb3_logs_in_pytest_tmp(tmp_path_factory: pytest.TempPathFactory) -> None:
+    os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))
 
 
 @pytest.fixture(scope="session", autouse=True)
