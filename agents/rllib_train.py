@@ -19,9 +19,12 @@ resumes it; ``evaluate`` loads its shared module, with Ray installed) and its si
 ``checkpoint.json``; ``final_model.pt``, the deterministic policy exported as TorchScript
 (observations -> clipped mean action: only torch needed to run it; ``evaluate`` and
 ``benchmark --policy`` load it) and its sidecar ``final_model.json``. The validation is
-the SB3 trainer's (seeds from 500,000), at step 0 and at the end. With ``--address`` the
-run joins that Ray cluster (``ray start --head`` / ``ray start --address``); otherwise a
-local Ray starts for it and stops after.
+the SB3 trainer's (seeds from 500,000), at step 0, after the first iteration past every
+``eval_every`` robot-slot steps and at the end (printed, and in the sidecars). Ctrl-C (or
+SIGTERM) cuts the running iteration short and saves the policy so far (checkpoint and
+export, sidecars with ``"interrupted": true``), exit 130. With ``--address`` the run joins
+that Ray cluster (``ray start --head`` / ``ray start --address``); otherwise a local Ray
+starts for it and stops after.
 """
 
 from __future__ import annotations
@@ -37,7 +40,16 @@ from typing import Any
 import numpy as np
 
 from agents.exported import TorchPolicy, actor, export_policy
-from agents.runs import ALGO_DEFAULTS, VALIDATION_SEED, TrainConfig, check_run_dir, empty_run_dir, sidecar
+from agents.runs import (
+    ALGO_DEFAULTS,
+    VALIDATION_SEED,
+    TrainConfig,
+    TrainingInterrupted,
+    check_run_dir,
+    empty_run_dir,
+    sidecar,
+    sigterm_as_interrupt,
+)
 from formation_env.errors import ConfigError
 from formation_env.files import atomic_write_json, finite_or_none
 
@@ -204,23 +216,33 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
         evaluations = [{"timesteps": 0, **_validate(cfg, policy())}]
         log(_eval_line(evaluations[-1], cfg))
         start, timers = time.perf_counter(), {"sample_s": 0.0, "learn_s": 0.0, "iteration_s": 0.0}
-        steps, prev, coeffs = 0, {}, None
-        for _ in range(iterations):
-            t = time.perf_counter()
-            result = algo.train()
-            timers["iteration_s"] += time.perf_counter() - t
-            raw = dict(result.get("timers", {}))
-            coeffs = coeffs or timer_coefficients(algo)
-            now = per_iteration(raw, prev, coeffs)
-            prev = raw
-            timers["sample_s"] += now.get("env_runner_sampling_timer", 0.0)
-            timers["learn_s"] += now.get("learner_update_timer", 0.0)
-            steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
+        steps, prev, coeffs, interrupted = 0, {}, None, False
+        next_eval = cfg.eval_every
+        try:
+            with sigterm_as_interrupt():  # a scheduler's stop saves the run as Ctrl-C does
+                for it in range(iterations):
+                    t = time.perf_counter()
+                    result = algo.train()
+                    timers["iteration_s"] += time.perf_counter() - t
+                    raw = dict(result.get("timers", {}))
+                    coeffs = coeffs or timer_coefficients(algo)
+                    now = per_iteration(raw, prev, coeffs)
+                    prev = raw
+                    timers["sample_s"] += now.get("env_runner_sampling_timer", 0.0)
+                    timers["learn_s"] += now.get("learner_update_timer", 0.0)
+                    steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
+                    if steps >= next_eval and it < iterations - 1:  # (the final one follows below)
+                        next_eval = (steps // cfg.eval_every + 1) * cfg.eval_every
+                        evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
+                        log(_eval_line(evaluations[-1], cfg))
+        except KeyboardInterrupt:
+            interrupted = True  # keep what was learnt: saved below, then re-raised
         minutes = (time.perf_counter() - start) / 60
         tmp = out / f".{CHECKPOINT_NAME}.tmp"  # whole or not at all: renamed once written
         algo.save_to_path(str(tmp.resolve()))
-        evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
-        log(_eval_line(evaluations[-1], cfg))
+        if not interrupted:
+            evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
+            log(_eval_line(evaluations[-1], cfg))
         module = algo.get_module(SHARED_POLICY)
         algo.stop()
     except BaseException:
@@ -235,6 +257,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
                                       "address": address, "training": training, "model_config": model,
                                       "unmapped": unmapped, "iterations": iterations},
         "evaluations": evaluations, "train_minutes": round(minutes, 2), "timesteps_done": steps,
+        "interrupted": interrupted,
         # the wall-clock split of algo.train() (RLlib's own timers): sampling vs the learner
         "timers": {k: round(v, 3) for k, v in timers.items()}})
     atomic_write_json(out / f"{CHECKPOINT_NAME}.json", {**record, "model": {"kind": "checkpoint",
@@ -243,6 +266,8 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     # each sidecar before its model, as the SB3 trainer: a model never lacks its sidecar
     atomic_write_json(export.with_suffix(".json"), {**record, "model": {"kind": "final", "timesteps": steps}})
     export_policy(module, obs_dim, export)
+    if interrupted:
+        raise TrainingInterrupted(export, steps)
     return export
 
 

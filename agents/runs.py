@@ -4,13 +4,16 @@ what every trainer shares (``agents.train`` for SB3, ``agents.rllib_train`` for 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import platform
 import shlex
 import shutil
+import signal
 import subprocess
-from collections.abc import Callable, Collection
+import threading
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,8 +23,8 @@ from formation_env.cli import UsageError, check_output_dir
 from formation_env.errors import ConfigError
 from formation_env.validation import config_int, config_real
 
-__all__ = ["ALGO_DEFAULTS", "LAYERS", "VALIDATION_SEED", "TrainConfig", "check_run_dir", "empty_run_dir",
-           "sidecar"]
+__all__ = ["ALGO_DEFAULTS", "LAYERS", "VALIDATION_SEED", "TrainConfig", "TrainingInterrupted",
+           "check_run_dir", "empty_run_dir", "sidecar", "sigterm_as_interrupt"]
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
 LAYERS = ("compensation", "residual")
@@ -182,3 +185,29 @@ def empty_run_dir(out: Path, overwrite: bool) -> None:
             shutil.rmtree(child)
         else:
             child.unlink()
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a training run; the model so far was saved as ``final`` (with its sidecar)."""
+
+    def __init__(self, final: Path, timesteps: int) -> None:
+        super().__init__(f"interrupted after {timesteps} timesteps; final model saved to {final}")
+        self.final, self.timesteps = final, timesteps
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt while training (main thread only, where Python
+    delivers signals), so ``kill`` or a scheduler's stop saves the model as Ctrl-C does."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

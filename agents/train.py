@@ -29,15 +29,12 @@ outputs and the settings mapping: :mod:`agents.rllib_train`).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import copy
 import dataclasses
 import math
-import signal
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +44,11 @@ from agents.runs import (
     LAYERS,
     VALIDATION_SEED,
     TrainConfig,
+    TrainingInterrupted,
     check_run_dir,
     empty_run_dir,
     sidecar,
+    sigterm_as_interrupt,
 )
 from formation_env.cli import (
     MAX_COUNT,
@@ -64,32 +63,6 @@ from formation_env.files import atomic_path, atomic_write_json, finite_or_none
 
 __all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", "algo_class", "check_choice",
            "main", "train"]
-
-class TrainingInterrupted(KeyboardInterrupt):
-    """Ctrl-C during :func:`train`; the model so far was saved as ``final`` (with its sidecar)."""
-
-    def __init__(self, final: Path, timesteps: int) -> None:
-        super().__init__(f"interrupted after {timesteps} timesteps; final model saved to {final}")
-        self.final, self.timesteps = final, timesteps
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt while training (main thread only, where Python
-    delivers signals), so ``kill`` or a scheduler's stop saves the model as Ctrl-C does."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
 
 def save_model(model: Any, path: Path) -> None:
     """``model.save(path)`` atomically."""
@@ -279,7 +252,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     start = time.perf_counter()
     interrupted = False
     try:
-        with _sigterm_as_interrupt():  # a cluster scheduler's stop is a Ctrl-C too
+        with sigterm_as_interrupt():  # a cluster scheduler's stop is a Ctrl-C too
             model.learn(budget, callback=callbacks, progress_bar=progress,
                         tb_log_name=f"{cfg.algo}_{cfg.layer}")
     except KeyboardInterrupt:
@@ -376,15 +349,15 @@ def main(argv: list[str] | None = None) -> int:
     if residual_flags and cfg.layer != "residual":
         raise UsageError(f"{' and '.join(residual_flags)}: for --layer residual only, not {cfg.layer}")
     out = getattr(args, "out", None) or Path("runs") / f"{cfg.algo}_{cfg.layer}_s{cfg.seed}"
-    if args.backend == "rllib":
-        from agents.rllib_train import train_rllib
-
-        export = train_rllib(cfg, out, argv, num_env_runners=getattr(args, "num_env_runners", 1),
-                             address=getattr(args, "address", None), overwrite=args.overwrite, log=print)
-        print(f"policy: {export} (sidecar {export.with_suffix('.json')}); RLlib checkpoint: "
-              f"{export.parent / 'checkpoint'}")
-        return 0
     try:
+        if args.backend == "rllib":
+            from agents.rllib_train import train_rllib
+
+            export = train_rllib(cfg, out, argv, num_env_runners=getattr(args, "num_env_runners", 1),
+                                 address=getattr(args, "address", None), overwrite=args.overwrite, log=print)
+            print(f"policy: {export} (sidecar {export.with_suffix('.json')}); RLlib checkpoint: "
+                  f"{export.parent / 'checkpoint'}")
+            return 0
         best = train(cfg, out, argv, progress=args.progress, overwrite=args.overwrite, log=print)
     except TrainingInterrupted as stop:
         print(f"formation-env train: interrupted after {stop.timesteps} of {cfg.timesteps} timesteps; final "

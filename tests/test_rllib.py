@@ -119,7 +119,7 @@ def rllib_run(ray_local, tmp_path_factory) -> Path:
     from agents.rllib_train import train_rllib
 
     out = tmp_path_factory.mktemp("rllib") / "run"
-    cfg = TrainConfig(num_envs=4, timesteps=6000, eval_episodes=2, scenario="train")
+    cfg = TrainConfig(num_envs=4, timesteps=6000, eval_episodes=2, eval_every=3000, scenario="train")
     lines: list[str] = []
     export = train_rllib(cfg, out, ["--backend", "rllib"], num_env_runners=1, log=lines.append)
     assert export == out / "final_model.pt"
@@ -137,7 +137,8 @@ def test_rllib_training_writes_a_checkpoint_and_an_exported_policy(rllib_run: Pa
     assert side["rllib"]["num_env_runners"] == 1
     t = side["timers"]  # per-iteration values summed (not RLlib's EMAs): within the wall time
     assert 0 < t["sample_s"] and 0 < t["learn_s"] and t["sample_s"] + t["learn_s"] <= 1.01 * t["iteration_s"]
-    assert [e["timesteps"] for e in side["evaluations"]] == [0, 6144]
+    assert [e["timesteps"] for e in side["evaluations"]] == [0, 3072, 6144]  # start, every 3000, end
+    assert side["interrupted"] is False
     assert json.loads((out / "checkpoint.json").read_text())["model"]["kind"] == "checkpoint"
 
 
@@ -181,3 +182,34 @@ def test_benchmark_takes_the_exported_policy(rllib_run: Path, tmp_path: Path) ->
     data = json.loads(out.read_text())
     assert {r["method"] for r in data["results"]} == {"none", "fixed", "adaptive", "rl"}
     assert data["methods"]["rl"]["kind"] == "exported torch policy"
+
+
+def test_ctrl_c_saves_the_rllib_run_so_far(tmp_path: Path) -> None:
+    """SIGINT mid-run: exit 130, the checkpoint and the export with sidecars saying so."""
+    pytest.importorskip("ray.rllib")
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "agents.cli", "train", "--backend", "rllib", "--num-envs", "2",
+           "--timesteps", "100000000", "--num-env-runners", "0", "--out", str(out)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        for line in proc.stdout:  # the untrained policy's validation: training has started
+            if line.startswith("eval @ 0"):
+                break
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted after" in err
+    side = json.loads((out / "final_model.json").read_text())
+    assert side["interrupted"] is True and (out / "final_model.pt").is_file()
+    assert (out / "checkpoint" / "rllib_checkpoint.json").is_file()
+    assert json.loads((out / "checkpoint.json").read_text())["interrupted"] is True
