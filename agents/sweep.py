@@ -30,7 +30,9 @@ seed's values; the same seeds and config give the same table), ``sweep.md`` (the
 also printed) and the best run's policy with its sidecar (the configuration of lowest mean
 IAE, in it the seed of lowest IAE): ``best_model.zip`` + ``best_model.json`` (sb3) or
 ``final_model.pt`` + ``final_model.json`` (rllib), which ``evaluate`` and ``benchmark
---policy`` load. A failed trial fails the command, naming the trial and its error.
+--policy`` load, and ``train_config.json``: its sidecar's ``command`` (``formation-env train
+--config train_config.json``) reruns that run alone. A failed trial fails the command,
+naming the trial and its error.
 
 On a laptop: ``formation-env sweep CONFIG`` starts a new local Ray (one trial per CPU at
 a time; ``--max-concurrent`` caps it), even if ``ray start`` left one running here, and
@@ -78,6 +80,8 @@ DEFAULT_SEEDS = (0, 1, 2)
 METRICS = ("IAE", "IAE_P", "IAE_S", "mean_reward")
 #: backend -> (policy file, its sidecar) in a run directory
 POLICY_FILES = {"sb3": ("best_model.zip", "best_model.json"), "rllib": ("final_model.pt", "final_model.json")}
+#: a trial's TrainConfig as ``train --config`` reads it, in its run and beside the best policy
+TRIAL_CONFIG = "train_config.json"
 _TOP_KEYS = ("backend", "base", "grid", "seeds")
 _FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig))
 _DICT_FIELDS = tuple(name for name in _FIELDS if isinstance(getattr(TrainConfig(), name), dict))
@@ -223,14 +227,19 @@ def _trial(config: dict[str, Any], trials: list[tuple[int, int, dict[str, Any]]]
     cfg = TrainConfig(**fields)
     tmp = Path(tempfile.mkdtemp(prefix="formation_sweep_"))
     try:
+        # the run's sidecars name the command that reruns this trial alone, with the
+        # TRIAL_CONFIG written beside them below (the sweep copies it out with the best run)
+        command = ["--config", TRIAL_CONFIG, *(["--backend", "rllib", "--num-env-runners", "0"]
+                                               if backend == "rllib" else [])]
         if backend == "rllib":
             from agents.rllib_train import train_rllib
 
-            policy = train_rllib(cfg, tmp, num_env_runners=0)
+            policy = train_rllib(cfg, tmp, command, num_env_runners=0)
         else:
             from agents.train import train
 
-            policy = train(cfg, tmp)
+            policy = train(cfg, tmp, command)
+        atomic_write_json(tmp / TRIAL_CONFIG, fields)
         metrics = {"config_index": index, "seed": seed, **_run_metrics(backend, policy)}
         tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(tmp)))
     finally:
@@ -383,7 +392,7 @@ def _copy_best(checkpoint: Any, backend: str, out: Path) -> Path:
     sidecar first, each file whole); returns the policy's path."""
     policy, side = POLICY_FILES[backend]
     with checkpoint.as_directory() as src:
-        for name in (side, policy):
+        for name in (TRIAL_CONFIG, side, policy):
             with atomic_path(out / name) as tmp:
                 shutil.copyfile(Path(src) / name, tmp)
     return out / policy

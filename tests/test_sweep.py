@@ -132,6 +132,10 @@ def test_sweep_writes_table_and_a_loadable_best_policy(sweeps: tuple[Path, Path,
     policy = Path(best["policy"])
     assert policy == out / "best_model.zip" and policy.is_file() and (out / "best_model.json").is_file()
     sidecar = json.loads((out / "best_model.json").read_text(encoding="utf-8"))
+    # the sidecar's command reruns the best run alone, from the config copied beside it
+    assert sidecar["command"] == "formation-env train --config train_config.json"
+    rerun = json.loads((out / "train_config.json").read_text(encoding="utf-8"))
+    assert rerun == sidecar["config"] and rerun["seed"] == best["seed"]
     assert sidecar["config"]["algo_kwargs"]["learning_rate"] == configs[best["configuration"]]["overrides"][
         "algo_kwargs.learning_rate"]
     method = load_method(str(policy))
