@@ -10,8 +10,10 @@ training batch (``train_batch_size_per_learner``, ``rollout_fragment_length = n_
 (``num_envs_per_env_runner``), ``n_epochs`` -> ``num_epochs``, ``learning_rate``
 -> ``lr``, ``gamma``, ``gae_lambda`` -> ``lambda_``, ``clip_range`` -> ``clip_param``,
 ``ent_coef`` -> ``entropy_coeff``, ``vf_coef`` -> ``vf_loss_coeff``, ``max_grad_norm`` ->
-``grad_clip``, ``policy_kwargs.net_arch`` -> ``fcnet_hiddens`` (tanh, as SB3's MlpPolicy);
-``log_std_init`` has no counterpart in RLlib's default module and is recorded as unmapped.
+``grad_clip``, ``policy_kwargs.net_arch`` -> ``fcnet_hiddens`` (tanh, as SB3's MlpPolicy),
+``policy_kwargs.log_std_init``: RLlib's default module has no such setting, so after the
+build the log-std outputs of its policy head start there (their weights 0, biases the
+value) on the learner and every env runner (:func:`init_log_std`).
 Any other SB3 argument is a ConfigError (it would silently not apply).
 
 Outputs in DIR: ``checkpoint/`` (the RLlib Algorithm checkpoint: ``Algorithm.from_checkpoint``
@@ -54,7 +56,7 @@ from formation_env.errors import ConfigError
 from formation_env.files import atomic_write_json, finite_or_none
 
 __all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "require_ray",
-           "rllib_settings", "envs_per_runner", "timer_coefficients", "train_rllib"]
+           "rllib_settings", "envs_per_runner", "init_log_std", "timer_coefficients", "train_rllib"]
 
 EXPORT_NAME = "final_model.pt"
 CHECKPOINT_NAME = "checkpoint"
@@ -62,7 +64,6 @@ CHECKPOINT_NAME = "checkpoint"
 _TRAINING = {"learning_rate": "lr", "gamma": "gamma", "gae_lambda": "lambda_", "clip_range": "clip_param",
              "ent_coef": "entropy_coeff", "vf_coef": "vf_loss_coeff", "max_grad_norm": "grad_clip",
              "batch_size": "minibatch_size", "n_epochs": "num_epochs"}
-_UNMAPPED_POLICY = ("log_std_init",)  # recorded, not applied
 
 
 def require_ray() -> Any:
@@ -75,7 +76,7 @@ def require_ray() -> Any:
 
 
 def rllib_settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
-    """(RLlib training arguments, model config, unmapped SB3 settings) of ``cfg``; ConfigError
+    """(RLlib training arguments, model config, initial log std or None) of ``cfg``; ConfigError
     for an algorithm other than PPO or an SB3 argument with no RLlib counterpart."""
     if cfg.algo != "ppo":
         raise ConfigError(f"--backend rllib trains ppo only, not {cfg.algo}")
@@ -83,7 +84,7 @@ def rllib_settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], li
     policy = dict(kwargs.pop("policy_kwargs", {}))
     n_steps = kwargs.pop("n_steps", 2048)
     unknown = sorted(set(kwargs) - set(_TRAINING))
-    unknown += sorted(f"policy_kwargs.{k}" for k in set(policy) - {"net_arch", *_UNMAPPED_POLICY})
+    unknown += sorted(f"policy_kwargs.{k}" for k in set(policy) - {"net_arch", "log_std_init"})
     if unknown:
         raise ConfigError(f"algo_kwargs {', '.join(unknown)}: no RLlib counterpart in --backend rllib "
                           f"(mapped: n_steps, {', '.join(_TRAINING)}, policy_kwargs.net_arch)")
@@ -94,14 +95,38 @@ def rllib_settings(cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], li
     training["minibatch_size"] = min(int(training.get("minibatch_size", 128)), int(n_steps) * cfg.num_envs)
     training["rollout_fragment_length"] = int(n_steps)
     model = {"fcnet_hiddens": list(policy.get("net_arch", [64, 64])), "fcnet_activation": "tanh"}
-    unmapped = [f"policy_kwargs.{k}" for k in _UNMAPPED_POLICY if k in policy]
-    return training, model, unmapped
+    log_std = policy.get("log_std_init")
+    return training, model, None if log_std is None else float(log_std)
 
 
 def envs_per_runner(num_envs: int, num_env_runners: int) -> int:
     """Formations per env runner: ``num_envs`` split over the runners (the driver samples
     when there are none), rounded up."""
     return max(1, math.ceil(num_envs / max(1, num_env_runners)))
+
+
+def init_log_std(algo: Any, value: float) -> None:
+    """SB3's ``log_std_init`` on RLlib's default PPO module: the policy head's last layer
+    outputs [mean (2), log std (2)]; its log-std rows get weights 0 and bias ``value``, on
+    the learner's module and on every env runner's, so the first batch is sampled with it
+    too (later batches get the learner's weights anyway). ConfigError if the module is not
+    that shape (another RLlib version)."""
+    import torch
+
+    from formation_env.rllib import SHARED_POLICY
+
+    def apply(modules: Any) -> None:
+        head = getattr(getattr(modules[SHARED_POLICY], "pi", None), "net", None)
+        last = head.mlp[-1] if head is not None and hasattr(head, "mlp") else None
+        if not isinstance(last, torch.nn.Linear) or last.out_features != 4:
+            raise ConfigError("policy_kwargs.log_std_init: RLlib's PPO module has not the expected "
+                              "[mean, log std] head")
+        with torch.no_grad():
+            last.weight[2:].zero_()
+            last.bias[2:].fill_(value)
+
+    apply(algo.learner_group._learner.module)  # the local learner (num_learners = 0)
+    algo.env_runner_group.foreach_env_runner(lambda runner: apply(runner.module), local_env_runner=True)
 
 
 def ppo_config(cfg: TrainConfig, num_env_runners: int = 1) -> Any:
@@ -183,7 +208,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     cfg = cfg.validated()
     if not isinstance(num_env_runners, int) or num_env_runners < 0:
         raise ConfigError(f"num_env_runners must be an integer >= 0, got {num_env_runners!r}")
-    _, _, unmapped = rllib_settings(cfg)
+    _, _, log_std = rllib_settings(cfg)
     check_run_dir(out, overwrite)
     from formation_env.envs.sb3 import make_vec_env
 
@@ -201,6 +226,8 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
             algo = config.build_algo()
         except ValueError as exc:  # RLlib's own check of the settings
             raise ConfigError(f"RLlib rejected the settings: {exc}") from exc
+        if log_std is not None:
+            init_log_std(algo, log_std)
         batch = 3 * config.train_batch_size_per_learner  # robot-slot steps per iteration
         iterations = max(1, math.ceil(cfg.timesteps / batch))
         if iterations * batch != cfg.timesteps:
@@ -255,7 +282,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
     record = sidecar(cfg, command or [], {
         "backend": "rllib", "rllib": {"version": ray.__version__, "num_env_runners": num_env_runners,
                                       "address": address, "training": training, "model_config": model,
-                                      "unmapped": unmapped, "iterations": iterations},
+                                      "log_std_init": log_std, "iterations": iterations},
         "evaluations": evaluations, "train_minutes": round(minutes, 2), "timesteps_done": steps,
         "interrupted": interrupted,
         # the wall-clock split of algo.train() (RLlib's own timers): sampling vs the learner

@@ -22,7 +22,7 @@ from formation_env.errors import ConfigError
 def test_sb3_settings_map_onto_rllib() -> None:
     cfg = TrainConfig(num_envs=4, algo_kwargs={"learning_rate": 1e-3,
                                                "policy_kwargs": {"net_arch": [32, 16]}})
-    training, model, unmapped = rllib_settings(cfg)
+    training, model, log_std = rllib_settings(cfg)
     ppo = ALGO_DEFAULTS["ppo"]
     assert training["lr"] == 1e-3 and training["gamma"] == ppo["gamma"]
     assert training["lambda_"] == ppo["gae_lambda"] and training["clip_param"] == ppo["clip_range"]
@@ -30,8 +30,8 @@ def test_sb3_settings_map_onto_rllib() -> None:
     assert training["train_batch_size_per_learner"] == ppo["n_steps"] * 4  # formation steps
     assert training["minibatch_size"] == min(ppo["batch_size"], ppo["n_steps"] * 4)
     assert model == {"fcnet_hiddens": [32, 16], "fcnet_activation": "tanh"}
-    assert unmapped == []  # the config's policy_kwargs replaced the default's log_std_init
-    assert rllib_settings(TrainConfig())[2] == ["policy_kwargs.log_std_init"]
+    assert log_std is None  # the config's policy_kwargs replaced the default's log_std_init
+    assert rllib_settings(TrainConfig())[2] == ALGO_DEFAULTS["ppo"]["policy_kwargs"]["log_std_init"]
 
 
 @pytest.mark.parametrize("cfg, match", [
@@ -162,6 +162,9 @@ def test_evaluate_loads_the_checkpoint_and_the_export_alike(rllib_run: Path) -> 
     with torch.no_grad():
         inputs = module.forward_inference({"obs": torch.as_tensor(obs)})["action_dist_inputs"].numpy()
     np.testing.assert_allclose(a1, np.clip(inputs[:, :2], -1, 1), rtol=0, atol=1e-6)
+    # SB3's log_std_init -1 (the default PPO config) applied: after 2 small updates the log
+    # std is still near it, for any observation (RLlib's own init: random biases near 0)
+    np.testing.assert_allclose(inputs[:, 2:], -1.0, atol=0.05)
     assert a1.shape == (7, 2) and np.all(np.abs(a1) <= 1)
     # the final validation in the sidecar is this policy on the validation seeds
     runs = rollout(exported, "train", 2, 500_000)
