@@ -39,21 +39,19 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from agents.exported import TorchPolicy, actor, export_policy
 from agents.runs import (
     ALGO_DEFAULTS,
-    VALIDATION_SEED,
     TrainConfig,
     TrainingInterrupted,
     check_run_dir,
     empty_run_dir,
     sidecar,
     sigterm_as_interrupt,
+    validate,
 )
 from formation_env.errors import ConfigError
-from formation_env.files import atomic_write_json, finite_or_none
+from formation_env.files import atomic_write_json
 
 __all__ = ["CHECKPOINT_NAME", "EXPORT_NAME", "TIMERS", "per_iteration", "ppo_config", "require_ray",
            "rllib_settings", "envs_per_runner", "init_log_std", "timer_coefficients", "train_rllib"]
@@ -189,16 +187,6 @@ def per_iteration(raw: dict[str, float], prev: dict[str, float], coeffs: dict[st
     return out
 
 
-def _validate(cfg: TrainConfig, policy: TorchPolicy) -> dict[str, float | None]:
-    from agents.evaluation import Method, rollout
-
-    env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
-    runs = rollout(Method("validation", env_kwargs, policy), cfg.scenario, cfg.eval_episodes, VALIDATION_SEED)
-    out = {k: finite_or_none(float(np.mean(runs[k]))) for k in ("return", "IAE_P", "IAE_S")}
-    return {"mean_reward": out["return"], "IAE_P": out["IAE_P"], "IAE_S": out["IAE_S"],
-            "failure_rate": float(np.mean(runs["failure"]))}
-
-
 def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, num_env_runners: int = 1,
                 address: str | None = None, overwrite: bool = False,
                 log: Callable[[str], None] | None = None) -> Path:
@@ -240,7 +228,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
         def policy() -> TorchPolicy:  # the module as it is now, in memory
             return TorchPolicy(actor(algo.get_module(SHARED_POLICY), obs_dim), obs_dim)
 
-        evaluations = [{"timesteps": 0, **_validate(cfg, policy())}]
+        evaluations = [validate(cfg, policy(), 0)[1]]
         log(_eval_line(evaluations[-1], cfg))
         start, timers = time.perf_counter(), {"sample_s": 0.0, "learn_s": 0.0, "iteration_s": 0.0}
         steps, prev, coeffs, interrupted = 0, {}, None, False
@@ -260,7 +248,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
                     steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
                     if steps >= next_eval and it < iterations - 1:  # (the final one follows below)
                         next_eval = (steps // cfg.eval_every + 1) * cfg.eval_every
-                        evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
+                        evaluations.append(validate(cfg, policy(), steps)[1])
                         log(_eval_line(evaluations[-1], cfg))
         except KeyboardInterrupt:
             interrupted = True  # keep what was learnt: saved below, then re-raised
@@ -268,7 +256,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
         tmp = out / f".{CHECKPOINT_NAME}.tmp"  # whole or not at all: renamed once written
         algo.save_to_path(str(tmp.resolve()))
         if not interrupted:
-            evaluations.append({"timesteps": steps, **_validate(cfg, policy())})
+            evaluations.append(validate(cfg, policy(), steps)[1])
             log(_eval_line(evaluations[-1], cfg))
         module = algo.get_module(SHARED_POLICY)
         algo.stop()

@@ -21,10 +21,11 @@ from typing import Any
 from agents.models import SIDECAR_FORMAT, algo_class, check_choice
 from formation_env.cli import UsageError, check_output_dir
 from formation_env.errors import ConfigError
+from formation_env.files import finite_or_none
 from formation_env.validation import config_int, config_real
 
 __all__ = ["ALGO_DEFAULTS", "LAYERS", "VALIDATION_SEED", "TrainConfig", "TrainingInterrupted",
-           "check_run_dir", "empty_run_dir", "sidecar", "sigterm_as_interrupt"]
+           "check_run_dir", "empty_run_dir", "sidecar", "sigterm_as_interrupt", "validate"]
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
 LAYERS = ("compensation", "residual")
@@ -211,3 +212,20 @@ def sigterm_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def validate(cfg: TrainConfig, model: Any, timesteps: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The validation of ``model`` (anything with SB3's ``predict``): ``cfg.eval_episodes``
+    formations of ``cfg.scenario`` from VALIDATION_SEED, the same episodes every time, in
+    ``cfg``'s env settings. Returns the per-seed rollout (agents.evaluation.rollout) and the
+    sidecar's "evaluations" entry at ``timesteps`` (docs/sidecar.md)."""
+    import numpy as np
+
+    from agents.evaluation import Method, rollout
+
+    env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
+    runs = rollout(Method("validation", env_kwargs, model), cfg.scenario, cfg.eval_episodes, VALIDATION_SEED)
+    reward, iae_p, iae_s = (float(np.mean(runs[k])) for k in ("return", "IAE_P", "IAE_S"))
+    return runs, {"timesteps": int(timesteps), "mean_reward": finite_or_none(reward),
+                  "IAE_P": finite_or_none(iae_p), "IAE_S": finite_or_none(iae_s),
+                  "failure_rate": float(np.mean(runs["failure"]))}

@@ -49,6 +49,7 @@ from agents.runs import (
     empty_run_dir,
     sidecar,
     sigterm_as_interrupt,
+    validate,
 )
 from formation_env.cli import (
     MAX_COUNT,
@@ -61,8 +62,8 @@ from formation_env.cli import (
 from formation_env.errors import ConfigError, FormationEnvError
 from formation_env.files import atomic_path, atomic_write_json, finite_or_none
 
-__all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "TrainConfig", "TrainingInterrupted", "algo_class", "check_choice",
-           "main", "train"]
+__all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "VALIDATION_SEED", "TrainConfig", "TrainingInterrupted",
+           "algo_class", "check_choice", "main", "train"]
 
 def save_model(model: Any, path: Path) -> None:
     """``model.save(path)`` atomically."""
@@ -145,10 +146,6 @@ def _callbacks(cfg: TrainConfig, out: Path, sidecars: _Sidecars, budget: int,
     import numpy as np
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from agents.evaluation import Method, rollout
-
-    env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
-
     class Validation(_Periodic, BaseCallback):
         """The same validation episodes every time (seeds from VALIDATION_SEED), so the best
         model is picked by policy, not by how hard that evaluation's episodes happened to be.
@@ -166,12 +163,9 @@ def _callbacks(cfg: TrainConfig, out: Path, sidecars: _Sidecars, budget: int,
 
         def fire(self) -> None:
             steps = int(self.model.num_timesteps)  # self.num_timesteps is only updated by steps
-            runs = rollout(Method("validation", env_kwargs, self.model), cfg.scenario, cfg.eval_episodes,
-                           VALIDATION_SEED)
+            runs, entry = validate(cfg, self.model, steps)
             reward, iae_p, iae_s = (float(np.mean(runs[k])) for k in ("return", "IAE_P", "IAE_S"))
-            sidecars.evaluations.append({
-                "timesteps": steps, "mean_reward": finite_or_none(reward), "IAE_P": finite_or_none(iae_p),
-                "IAE_S": finite_or_none(iae_s), "failure_rate": float(np.mean(runs["failure"]))})
+            sidecars.evaluations.append(entry)
             values = {"timesteps": steps, "results": runs["return"], "ep_lengths": runs["length"],
                       "IAE_P": runs["IAE_P"], "IAE_S": runs["IAE_S"]}
             for key, value in values.items():
