@@ -47,7 +47,7 @@ from agents.evaluation import (
     rollout,
 )
 from agents.models import SB3_ALGOS
-from agents.plots import benchmark_figures, episode_figures
+from agents.plots import adaptation_figure, benchmark_figures, episode_figures
 from agents.stats import mean_ci95, worst_fraction_mean
 from formation_env.cli import (
     MAX_COUNT,
@@ -68,7 +68,9 @@ __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies",
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
            "learned_residual": POLICY_DIR / "ppo_residual.zip"}
-SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories")
+SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories", "test_robots")
+#: the scenarios whose first episode (formation 0, the first test seed) is recorded
+RECORDED = ("paper", "test_robots")
 TABLE_METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S")
 #: A --policy NAME: it names table rows, JSON methods and figure files.
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
@@ -88,7 +90,7 @@ def summarise(method: str, scenario: str, runs: dict) -> dict:
 
 def run_benchmark(methods: Mapping[str, str | Method], scenarios=SCENARIOS, num_seeds: int = 20,
                   seed0: int = TEST_SEED0, reference: str = "adaptive",
-                  record: Collection[str] = ("paper",)) -> tuple[list[dict], dict]:
+                  record: Collection[str] = RECORDED) -> tuple[list[dict], dict]:
     """Rows for every (method, scenario) and the episodes of formation 0 on the scenarios
     in ``record`` (``{(method, scenario): baselines.reproduce.Run}``).
 
@@ -188,12 +190,15 @@ def _add_policy_flags(p: argparse.ArgumentParser, which: str) -> None:
     g.add_argument("--residual-scale", type=positive_number, nargs=2, metavar=("U", "W"),
                    default=argparse.SUPPRESS,
                    help="--layer residual: its residual [m/s, rad/s] at |a| = 1 (default: 0.2 0.5)")
+    g.add_argument("--obs-history", type=at_least(0), metavar="H", default=argparse.SUPPRESS,
+                   help="the past steps in its observations (train --obs-history; default: 0)")
 
 
 def _policy_spec(args: argparse.Namespace) -> PolicySpec:
     scale = getattr(args, "residual_scale", None)
     return PolicySpec(getattr(args, "algo", None), getattr(args, "layer", None),
-                      getattr(args, "residual_base", None), tuple(scale) if scale else None)
+                      getattr(args, "residual_base", None), tuple(scale) if scale else None,
+                      getattr(args, "obs_history", None))
 
 
 def _check_outputs(args: argparse.Namespace, policies: Collection[Path] = ()) -> None:
@@ -261,9 +266,36 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = tuple(dict.fromkeys(getattr(args, "scenario", SCENARIOS[:2] if args.quick else SCENARIOS)))
     rows, episodes = run_benchmark(methods, scenarios, getattr(args, "seeds", 3 if args.quick else 20))
     paper = {name: run for (name, sc), run in episodes.items() if sc == "paper"}
-    _report(rows, methods, args.out, args.json,
-            None if args.no_figures else lambda: benchmark_figures(rows, paper, args.out))
+
+    def figures() -> list[Path]:
+        files = benchmark_figures(rows, paper, args.out)
+        adaptation = _adaptation(rows, episodes, args.out)
+        return files + ([adaptation] if adaptation else [])
+
+    _report(rows, methods, args.out, args.json, None if args.no_figures else figures)
     return 0
+
+
+def _adaptation(rows: list[dict], episodes: dict, out: Path) -> Path | None:
+    """adaptation_test_robots.png: the first test_robots episode of adaptive compensation
+    and of the learned method with the lowest mean IAE_P + IAE_S there (picked for the
+    figure only); None without both."""
+    scored = [(r["IAE_P"]["mean"] + r["IAE_S"]["mean"], r["method"]) for r in rows
+              if r["scenario"] == "test_robots" and r["method"] not in BASELINES]
+    runs = {name: run for (name, sc), run in episodes.items() if sc == "test_robots"}
+    if not scored or "adaptive" not in runs:
+        return None
+    best = min(scored)[1]
+    from formation_env.envs.scenarios import get_scenario
+    from formation_env.sim.rng import formation_keys
+
+    randomization = get_scenario("test_robots").randomization
+    keys = formation_keys(TEST_SEED0, np.zeros(1, np.int64))  # formation 0 of the first seed
+    index = randomization.robot_set_index(keys, np.zeros(1, np.uint64))
+    robots = ", ".join(randomization.robot_sets[int(index[0])])
+    title = (f"test_robots, seed {TEST_SEED0} (robots {robots}; the compensators start from the nominal "
+             f"estimates): error norms")
+    return adaptation_figure(runs, "adaptive", best, title, out / "adaptation_test_robots.png")
 
 
 def main_evaluate(argv: list[str] | None = None) -> int:

@@ -53,6 +53,7 @@ class PolicySpec:
     layer: str | None = None
     residual_base: str | None = None
     residual_scale: tuple[float, float] | None = None
+    obs_history: int | None = None
 
     def given(self) -> dict[str, Any]:
         """The fields that are set."""
@@ -107,7 +108,10 @@ def read_sidecar(path: Path) -> PolicySpec:
     scale = cfg.get("residual_scale")
     if isinstance(scale, list):  # JSON has no tuples; a bad one stays as it is for the env to name
         scale = tuple(scale)
-    return PolicySpec(algo, layer, cfg.get("residual_base"), scale)
+    history = cfg.get("obs_history", 0)
+    if isinstance(history, bool) or not isinstance(history, int) or history < 0:
+        raise UsageError(f"sidecar {path}: \"obs_history\" must be an integer >= 0, got {history!r}")
+    return PolicySpec(algo, layer, cfg.get("residual_base"), scale, history)
 
 
 def zip_algorithms(path: Path) -> tuple[str, ...]:
@@ -251,6 +255,8 @@ def _env_kwargs(spec: PolicySpec) -> dict[str, Any]:
     kwargs: dict[str, Any] = {"action_layer": spec.layer}
     if spec.layer == "residual":
         kwargs.update({k: getattr(spec, k) for k in _RESIDUAL_ONLY if getattr(spec, k) is not None})
+    if spec.obs_history:
+        kwargs["obs_history"] = spec.obs_history
     return kwargs
 
 
@@ -319,7 +325,8 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     (the formation's mean over its robots of their episode returns: the mean of these is
     SB3's mean slot return), ``length`` (steps), and with ``record`` the first episode of
     formation 0 as ``run``: a :class:`baselines.reproduce.Run` (t, q, q_des, q_err, robot
-    positions, v, v_ref; the measured signals), which :mod:`baselines.figures` draws as the
+    positions, v, v_ref; the measured signals; the compensator's estimates theta_hat, if it
+    has a model, and the robots' true theta), which :mod:`baselines.figures` draws as the
     paper's Fig. 3.
     """
     venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
@@ -333,11 +340,16 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     returns, lengths = np.zeros(n), np.zeros(n, np.int64)
     trace: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "q_des", "q_err", "pose", "velocity",
                                                           "v_ref")}
+    estimates: dict[str, list[np.ndarray]] = {"theta_hat": [], "theta": []}
     while not done_once.all():
         if record and not done_once[0]:
             s = venv.core.signals
             for key, values in trace.items():
                 values.append(np.array(s[key][0]))
+            theta_hat = venv.core.theta_hat
+            if theta_hat is not None:  # (at t: the estimates the next step compensates with)
+                estimates["theta_hat"].append(theta_hat[0])
+            estimates["theta"].append(venv.core.sim.theta[0])
         obs, rewards, dones, infos = venv.step(method.act(obs))
         if record and not done_once[0]:
             trace["v_ref"][-1] = np.array(venv.core.signals["v_ref"][0])  # what this step applied
@@ -358,5 +370,6 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
         result["run"] = Run(method.name, series["t"], series["q"], series["q_des"], series["q_err"],
                             series["pose"][:, :, :2].reshape(len(series["pose"]), -1), series["velocity"],
                             series["v_ref"],
-                            None, {m: float(out[m][0]) for m in METRICS})
+                            np.array(estimates["theta_hat"]) if estimates["theta_hat"] else None,
+                            {m: float(out[m][0]) for m in METRICS}, np.array(estimates["theta"]))
     return result

@@ -1,6 +1,7 @@
 """The benchmark's figures: per-metric bars over scenarios, the paper scenario's
 trajectories (the paper's Fig. 3 panels, one per method) and error norms; and evaluate's
-Fig. 3 pair of one episode per method and scenario. matplotlib is imported here only; every
+Fig. 3 pair of one episode per method and scenario; the held-out robots' adaptation
+figure (error norms, adaptive estimates against the true theta). matplotlib is imported here only; every
 PNG is written atomically (baselines.figures.save)."""
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from baselines.figures import save, trajectory_panel, write_episode
 
-__all__ = ["METRIC_LABELS", "benchmark_figures", "episode_figures"]
+__all__ = ["METRIC_LABELS", "adaptation_figure", "benchmark_figures", "episode_figures"]
 
 #: What each plotted metric is (y-axis labels): Table I's indexes, RMSE, and the effort.
 METRIC_LABELS = {
@@ -97,3 +98,49 @@ def episode_figures(episodes: Mapping[tuple[str, str], Any], out: Path, seed: in
         files += write_episode(run, label, stem.with_name(stem.name + "_trajectory.png"),
                                stem.with_name(stem.name + "_errors.png"))
     return files
+
+
+_THETA_LABELS = ("th1", "th2", "th3", "th4", "th5", "th6")
+
+
+def adaptation_figure(runs: Mapping[str, Any], adaptive: str, learned: str, title: str, path: Path) -> Path:
+    """One episode (``runs``: method -> baselines.reproduce.Run of the same seed): the
+    pose and shape error norms of ``adaptive`` and ``learned``, and ``adaptive``'s
+    estimates of eq. 8's six parameters per robot (solid) against the robots' true values
+    (dashed). Written to ``path``; returns it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = runs[adaptive]
+    if run.theta_hat is None or run.theta is None:
+        raise ValueError(f"{adaptive}'s recorded run has no estimates (not a model-based compensator)")
+    fig, ax = plt.subplot_mosaic([["P"] * 3, ["S"] * 3, list(_THETA_LABELS[:3]), list(_THETA_LABELS[3:])],
+                                 figsize=(11, 10))
+    for meth, style in ((adaptive, "-"), (learned, "--")):
+        r = runs[meth]
+        ax["P"].plot(r.t, np.linalg.norm(r.q_err[:, :3], axis=1), style, lw=1,
+                     label=f"{meth} (IAE_P {r.metrics['IAE_P']:.2f})")
+        ax["S"].plot(r.t, np.linalg.norm(r.q_err[:, 3:], axis=1), style, lw=1,
+                     label=f"{meth} (IAE_S {r.metrics['IAE_S']:.2f})")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j, name in enumerate(_THETA_LABELS):
+        for i in range(run.theta.shape[1]):
+            ax[name].plot(run.t, run.theta_hat[:, i, j], color=colors[i], lw=1,
+                          label=f"robot {i + 1} estimate" if j == 0 else None)
+            ax[name].plot(run.t, run.theta[:, i, j], "--", color=colors[i], lw=1,
+                          label=f"robot {i + 1} true" if j == 0 else None)
+        ax[name].set_title(f"{name} ({adaptive})", fontsize=9)
+        ax[name].grid(alpha=0.3)
+    ax["P"].set_ylabel("||e_P|| = ||(x, y, psi)_F error||", fontsize=8)
+    ax["S"].set_ylabel("||e_S|| = ||(p, q, beta)_F error||", fontsize=8)
+    for name in _THETA_LABELS[3:]:
+        ax[name].set_xlabel("t [s]")
+    ax["P"].set_title(title, fontsize=10)
+    for key in ("P", "S"):
+        ax[key].legend(fontsize=8, loc="upper right", frameon=False)
+        ax[key].grid(alpha=0.3)
+    ax["th1"].legend(fontsize=7, loc="best", frameon=False)
+    fig.tight_layout()
+    return save(fig, Path(path), dpi=110)

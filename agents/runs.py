@@ -31,7 +31,7 @@ VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0
 LAYERS = ("compensation", "residual")
 #: TrainConfig's integer fields and their minimum (checkpoints 0: none).
 _COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
-           "checkpoints": 0, "torch_threads": 1}
+           "checkpoints": 0, "torch_threads": 1, "obs_history": 0}
 #: SB3 arguments train() sets itself (from the config's own fields, or fixed).
 _SET_BY_TRAIN = frozenset({"policy", "env", "seed", "device", "verbose", "tensorboard_log",
                            "_init_setup_model"})
@@ -65,6 +65,7 @@ class TrainConfig:
     scenario: str = "train"
     residual_base: str = "adaptive"
     residual_scale: tuple[float, float] = (0.2, 0.5)
+    obs_history: int = 0  # past steps of each robot's dynamic fields in its observation (the env's)
     eval_every: int = 100_000  # slot steps
     eval_episodes: int = 8  # formations per evaluation
     checkpoints: int = 4  # evenly spaced over the run; 0: none
@@ -82,6 +83,8 @@ class TrainConfig:
                               "reward": RewardWeights(**self.reward)}
         if self.layer == "residual":
             kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
+        if self.obs_history:  # absent at 0, as in every sidecar written before it existed
+            kw["obs_history"] = self.obs_history
         return kw
 
     def validated(self) -> TrainConfig:

@@ -275,7 +275,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
 
 #: The flags that override --config fields (TrainConfig field names).
 _FLAGS = ("algo", "layer", "timesteps", "num_envs", "seed", "eval_every", "scenario", "residual_base",
-          "residual_scale")
+          "residual_scale", "obs_history")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -308,6 +308,9 @@ def main(argv: list[str] | None = None) -> int:
                    default=argparse.SUPPRESS,
                    help="--layer residual: residual [m/s, rad/s] at |a| = 1 "
                    + from_config.format(" ".join(map(str, d.residual_scale))))
+    p.add_argument("--obs-history", type=at_least(0, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
+                   metavar="H", help="past steps of each robot's velocity, action and v_d in its observation "
+                   + from_config.format(d.obs_history))
     p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
                    help="JSON object of TrainConfig fields (default: none)")
     p.add_argument("--out", type=Path, default=argparse.SUPPRESS,

@@ -47,6 +47,7 @@ class Run:
     v_ref: np.ndarray  # (K, 3, 2)
     theta_hat: np.ndarray | None  # (K, 3, 6) estimates for model-based compensators
     metrics: dict[str, float]
+    theta: np.ndarray | None = None  # (K, 3, 6) the robots' true parameters, where recorded
 
 
 def robot_params(s: PaperSettings) -> RobotParams:

@@ -6,9 +6,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from api_battery import check_every_face
+from pettingzoo.test import max_cycles_test, render_test
 
 import formation_env
 from baselines.policy import BaselinePolicy
@@ -25,13 +24,7 @@ warnings.filterwarnings("ignore", message="ignoring unknown reset option")
 @pytest.mark.parametrize("layer", LAYERS)
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_pettingzoo_and_gymnasium_checkers(layer, scenario):
-    kwargs = {"action_layer": layer, "scenario": scenario}
-    parallel_api_test(formation_env.parallel_env(**kwargs), num_cycles=120)
-    parallel_seed_test(lambda: formation_env.parallel_env(**kwargs))
-    api_test(formation_env.env(**kwargs), num_cycles=30)
-    env = gym.make("formation_env/Formation-v0", **kwargs)
-    gym_check_env(env.unwrapped)
-    sb3_check_env(env.unwrapped)
+    check_every_face({"action_layer": layer, "scenario": scenario})
 
 
 def test_max_cycles_and_render():

@@ -166,6 +166,11 @@ class FormationCore:
             releases the GIL) in its own thread, the first in the caller's; the numbers
             are the same as with one thread, bit for bit. Worth it at large N only (a
             thread hand-off costs ~20-50 us; resets and infos stay single-threaded).
+        obs_history: H >= 0 past steps of each robot's dynamic fields appended to its
+            observation (:func:`formation_env.envs.observation.history_fields`: what it
+            measured, did and was asked, e.g. velocity, prev_action, v_d; most recent
+            first, zeros before the episode's start), so a memoryless policy sees enough
+            of the dynamics to adapt to the robot it drives. Default 0: today's layout.
     """
 
     def __init__(
@@ -186,6 +191,7 @@ class FormationCore:
         divergence_error: float = 5.0,
         noise_method: str = "box-muller",
         num_threads: int = 1,
+        obs_history: int = 0,
     ) -> None:
         self.layer = ACTION_LAYERS.resolve(action_layer)  # a ConfigError naming the known ones
         if not isinstance(residual_base, Compensator):
@@ -228,7 +234,11 @@ class FormationCore:
         self.residual_base = residual_base
         self.estimate_error = estimate_error
         self._controller = self._make_controller() if self.layer.runs_control else None
-        self.obs_dim = observation.obs_dim(action_layer)  # entries per robot
+        self.obs_history = config_int(obs_history, "obs_history", low=0)
+        self.frame_dim = observation.frame_dim(action_layer)  # what the compiled step writes
+        # the history's entries of a frame, and its (N, 3, H, k) store (k = their count)
+        self._history_index = observation.history_index(action_layer)
+        self.obs_dim = self.frame_dim + self.obs_history * self._history_index.size  # entries per robot
         self._plans: PlanTable | None = None
         from formation_env.envs import kernels as k  # numba: not at import formation_env
 
@@ -241,7 +251,9 @@ class FormationCore:
         self._outputs = k.Outputs(np.zeros((n, 3)), *(np.zeros(n, dtype=bool) for _ in range(5)),
                                   *(np.zeros(n) for _ in range(7)))
         self._make_views()
-        self._obs = np.zeros((n, 3, self.obs_dim), np.float32)
+        self._frame = np.zeros((n, 3, self.frame_dim), np.float32)
+        self._history = np.zeros((n, 3, self.obs_history, self._history_index.size), np.float32)
+        self._obs = self._compose()
         self._everyone = np.ones(n, dtype=bool)
         self._config = self._step_config()
         # the StepRecords of the next kernel call, rebuilt (_sync_records) when one of its
@@ -409,11 +421,20 @@ class FormationCore:
         self._sync_records()
         if indices is None:
             active = self._everyone
-            self._obs = np.empty_like(self._obs)  # never write into an array handed out
         else:
             active = np.zeros(self.n, dtype=bool)
             active[idx] = True
+        if indices is None:
+            self._frame = np.empty_like(self._frame)  # never write into an array handed out
         self._run_kernel(False, active, self._signals.prev_action)  # (the action is not read)
+        if self.obs_history:
+            self._history[idx] = 0.0  # nothing before the episode's start
+            if indices is None:
+                self._obs = self._compose()
+            else:  # into the current array, as the step's other rows are
+                self._obs[idx] = self._compose(idx)
+        else:
+            self._obs = self._frame
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -442,8 +463,23 @@ class FormationCore:
         # (the kernel applies the payload events due, before it integrates)
         # a fresh observation array each step (cheaper than filling one buffer and copying
         # it out); a partial reset afterwards writes its rows into this same array
-        self._obs = np.empty_like(self._obs)
+        previous = self._frame
+        self._frame = np.empty_like(previous)
         self._run_kernel(True, self._everyone, arr)
+        if self.obs_history:  # shift in the last step's frame: a new array, like the frame
+            self._history = np.concatenate([previous[:, :, None, self._history_index],
+                                            self._history[:, :, :-1]], axis=2)
+            self._obs = self._compose()
+        else:
+            self._obs = self._frame
+
+    def _compose(self, idx: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """The observation rows idx: each robot's frame, then its history (obs_history
+        steps of history_fields, most recent first)."""
+        if not self.obs_history:
+            return self._frame[idx]
+        h = self._history[idx]
+        return np.concatenate([self._frame[idx], h.reshape(*h.shape[:2], -1)], axis=-1)
 
     def _sync_records(self) -> None:
         """Rebuild the kernel's records if one of their arrays was replaced since (a full
@@ -482,7 +518,7 @@ class FormationCore:
 
         if self._records is None:  # a setting changed since the last reset
             self._sync_records()
-        args = (stepping, active, action, self._obs, self._records)
+        args = (stepping, active, action, self._frame, self._records)
         if self._pool is None or not stepping:  # a reset's few formations: one call
             code = k.env_step(*args, 0, self.n)
         else:  # the other ranges in the pool, the first here; all finish before we return
@@ -503,6 +539,15 @@ class FormationCore:
             self._pool = None
 
     # ------------------------------------------------------------------ results
+    @property
+    def theta_hat(self) -> np.ndarray | None:
+        """The estimates (N, 3, 6) of eq. 8's theta of the compensator under the action
+        (compensation adapted by eqs. 9-10 up to the last step), or None: no compensator
+        with a model under this layer. A copy."""
+        if not self.layer.has_base:
+            return None
+        return self._controller.compensator.theta_hat
+
     @property
     def obs(self) -> np.ndarray:
         """(N, 3, D) float32 observation of the last step or reset: a new array each step

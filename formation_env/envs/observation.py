@@ -16,10 +16,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from formation_env.envs import constants
 from formation_env.envs.action_layers import ACTION_LAYERS
 
-__all__ = ["FIELDS", "ObsField", "fields", "obs_dim", "table"]
+__all__ = ["FIELDS", "HISTORY_FIELDS", "ObsField", "fields", "frame_dim", "history_fields", "history_index",
+           "obs_dim", "table"]
 
 
 @dataclass(frozen=True)
@@ -70,8 +73,8 @@ def fields(layer: str) -> tuple[ObsField, ...]:
     return tuple(f for f in FIELDS if _has(layer, f))
 
 
-def obs_dim(layer: str) -> int:
-    """Entries per robot of ``layer``'s observation."""
+def frame_dim(layer: str) -> int:
+    """Entries per robot of ``layer``'s observation without history (what the step writes)."""
     return sum(f.size for f in fields(layer))
 
 
@@ -82,3 +85,26 @@ def table() -> str:
         last = f.offset + f.size - 1
         rows.append(f"| {f.offset}-{last} | {f.quantity} | {f.scaling} |")
     return "\n".join(rows)
+
+
+#: What ``obs_history`` keeps of past frames (those the layer has): the measured velocity,
+#: the action taken (v_ref itself at the compensation layer, the residual's share under
+#: one), v_d and the base compensator's v_ref: enough to see how the robot answered its
+#: commands (eq. 8), which is what an adapting compensator needs.
+HISTORY_FIELDS = ("velocity", "prev_action", "v_d", "v_ref_base")
+
+
+def history_fields(layer: str) -> tuple[ObsField, ...]:
+    """The fields of ``layer``'s frame an ``obs_history`` step holds, in order."""
+    return tuple(f for f in fields(layer) if f.name in HISTORY_FIELDS)
+
+
+def history_index(layer: str) -> np.ndarray:
+    """Their entries in a frame (int64 indexes), the layout of one history step."""
+    return np.array([i for f in history_fields(layer) for i in range(f.offset, f.offset + f.size)],
+                    dtype=np.int64)
+
+
+def obs_dim(layer: str, obs_history: int = 0) -> int:
+    """Entries per robot of ``layer``'s observation with ``obs_history`` past steps."""
+    return frame_dim(layer) + obs_history * history_index(layer).size

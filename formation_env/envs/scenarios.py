@@ -34,7 +34,8 @@ from formation_env.planning import PLAN_NAMES, FormationPlan, make_plan, random_
 from formation_env.sim.simulator import Randomization
 from formation_env.validation import config_real
 
-__all__ = ["DEFAULT_DURATION", "SCENARIOS", "PlanFactory", "Scenario", "TrajectoryTask", "get_scenario"]
+__all__ = ["DEFAULT_DURATION", "HELD_OUT_ROBOTS", "SCENARIOS", "TRAIN_ROBOTS", "PlanFactory", "Scenario",
+           "TrajectoryTask", "get_scenario"]
 
 #: Episode length [s] of a scenario that does not say (the paper's run).
 DEFAULT_DURATION = 60.0
@@ -202,21 +203,40 @@ class Scenario:
 
 _NOISE = Randomization(pose_noise=(0.01, 0.01, 0.02), vel_noise=(0.02, 0.04))
 
+#: Robots no training scenario drives (``test_robots``): the other identified Pioneers of
+#: Martins' sets, alone and mixed. Not the wheelchair, Khepera III or RobuLAB-10: their
+#: point of interest a and actuator limits are not in the sources of their theta, and the
+#: env's a = 0.2 m and Pioneer limits would make them other robots than those identified.
+HELD_OUT_ROBOTS = ("pioneer3dx", "pioneer2", "pioneer2_computer")
+_TEST_ROBOT_SETS = (*HELD_OUT_ROBOTS, HELD_OUT_ROBOTS, ("pioneer2", "pioneer3dx", "pioneer2_computer"))
+#: What ``train_robots`` drives: the two Pioneer 3-DX sets not held out, alone and mixed.
+TRAIN_ROBOTS = ("pioneer3dx_laser", "pioneer3dx_laut")
+_TRAIN_ROBOT_SETS = (*TRAIN_ROBOTS, ("pioneer3dx_laser", "pioneer3dx_laut", "pioneer3dx_laser"),
+                     ("pioneer3dx_laut", "pioneer3dx_laser", "pioneer3dx_laut"))
+
+# Randomised training: trajectories, shapes, theta +-40 %, payloads, noise, offsets.
+_TRAIN = Scenario(
+    "train",
+    plan="random",
+    plan_kwargs={"families": ("circle", "line", "smooth")},
+    randomization=Randomization(
+        theta_scale=0.4, payload_prob=0.3, payload_time=(10.0, 50.0),
+        pose_noise=(0.005, 0.005, 0.01), vel_noise=(0.01, 0.02),
+        init_offset=(0.15, 0.15, 0.15),
+    ),
+)
+
 SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType(
     {
         # The paper's Section V: nominal robots, start in the desired formation.
         "paper": Scenario("paper"),
-        # Randomised training: trajectories, shapes, theta +-40 %, payloads, noise, offsets.
-        "train": Scenario(
-            "train",
-            plan="random",
-            plan_kwargs={"families": ("circle", "line", "smooth")},
-            randomization=Randomization(
-                theta_scale=0.4, payload_prob=0.3, payload_time=(10.0, 50.0),
-                pose_noise=(0.005, 0.005, 0.01), vel_noise=(0.01, 0.02),
-                init_offset=(0.15, 0.15, 0.15),
-            ),
-        ),
+        "train": _TRAIN,
+        # "train" over a distribution of robots: TRAIN_ROBOTS' sets, theta +-60 % of each,
+        # never HELD_OUT_ROBOTS' sets. Pioneer 3-DX (th1, th3, th5) and Pioneer 2 (th3, th5)
+        # lie outside every training preset's box; Pioneer 2 with computer lies inside the
+        # Pioneer 3-DX-with-laser box (interpolation, not extrapolation; tested).
+        "train_robots": _TRAIN.replace(name="train_robots", randomization=dataclasses.replace(
+            _TRAIN.randomization, theta_scale=0.6, robot_sets=_TRAIN_ROBOT_SETS)),
         # Held-out tests on the paper's trajectory.
         "test_theta": Scenario("test_theta", randomization=Randomization(theta_scale=0.4)),
         "test_payload": Scenario(
@@ -225,6 +245,14 @@ SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType(
                                         payload_scale=(1.3, 1.6)),
         ),
         "test_noise": Scenario("test_noise", randomization=_NOISE),
+        # Held-out robots (HELD_OUT_ROBOTS, alone and mixed; +-10 % unit to unit), started
+        # off the desired formation; every compensator starts from the env's nominal
+        # estimates, as everywhere (it is not told which robot it drives).
+        "test_robots": Scenario(
+            "test_robots",
+            randomization=Randomization(theta_scale=0.1, init_offset=(0.1, 0.1, 0.1),
+                                        robot_sets=_TEST_ROBOT_SETS),
+        ),
         # Held-out trajectory family (never in "train"), with random shapes and theta.
         "test_trajectories": Scenario(
             "test_trajectories",

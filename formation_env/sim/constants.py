@@ -4,6 +4,7 @@ both sides import this, neither imports the other for it)."""
 STREAM_RESET = 1  #: randomisation drawn at reset (theta scaling, offsets, events)
 STREAM_NOISE = 2  #: sensor noise drawn every step
 STREAM_OFFSET = 3  #: initial pose offsets drawn at reset
+STREAM_ROBOTS = 4  #: which of a scenario's robot sets an episode drives (one uniform at reset)
 
 #: How the sensor noise's normals are drawn (both from the same counters, STREAM_NOISE):
 #: "box-muller" (the default: the numbers of every release so far) or "ziggurat" (~6x

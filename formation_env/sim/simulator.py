@@ -18,9 +18,9 @@ import numpy as np
 from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import wrap_angle
 from formation_env.robot.dynamics import coefficients, rk4_step
-from formation_env.robot.params import RobotParams, validate_theta
+from formation_env.robot.params import PRESETS, RobotParams, preset_theta, validate_theta
 from formation_env.sim import rng
-from formation_env.sim.constants import PAYLOAD_THETA_INDICES
+from formation_env.sim.constants import PAYLOAD_THETA_INDICES, STREAM_ROBOTS
 from formation_env.sim.rng import entropy_seed, formation_keys, seed_key
 from formation_env.validation import as_finite_array, config_int, config_real
 
@@ -40,6 +40,26 @@ def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
 
 
 
+def _robot_sets(value: object) -> tuple[tuple[str, ...], ...]:
+    """Randomization.robot_sets as a tuple of name tuples (a bare name: a set of one)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise ConfigError(f"Randomization.robot_sets must be a list of robot sets (a preset name or one "
+                          f"per robot), got {value!r}")
+    out = []
+    for k, entry in enumerate(value):
+        names = (entry,) if isinstance(entry, str) else tuple(entry) if isinstance(entry, (list, tuple)) \
+            else None
+        if not names or not all(isinstance(n, str) for n in names):
+            raise ConfigError(f"Randomization.robot_sets[{k}] must be a preset name or a list of them, "
+                              f"got {entry!r}")
+        unknown = [n for n in names if n not in PRESETS]
+        if unknown:
+            raise ConfigError(f"Randomization.robot_sets[{k}]: unknown robot preset {unknown[0]!r}; known: "
+                              f"{', '.join(sorted(PRESETS))}")
+        out.append(names)
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class Randomization:
     """Per-episode domain randomisation of the robot layer (all off by default).
@@ -52,6 +72,12 @@ class Randomization:
         pose_noise: std of the measured (x [m], y [m], psi [rad]) noise, Gaussian.
         vel_noise: std of the measured (u [m/s], w [rad/s]) noise, Gaussian.
         init_offset: std of the initial (x [m], y [m], psi [rad]) offsets, Gaussian.
+        robot_sets: robots the episodes drive instead of the simulator's own: each episode
+            draws one set uniformly (from (seed, episode) on STREAM_ROBOTS) as its nominal
+            theta, which ``theta_scale`` then scales. A set is one preset name of
+            :data:`formation_env.robot.PRESETS` (every robot alike) or one name per robot
+            (a mixed formation). Only theta changes: the point of interest a and the
+            actuator limits stay the simulator's robot's. () (default): the robot's theta.
     """
 
     theta_scale: float = 0.0
@@ -61,6 +87,7 @@ class Randomization:
     pose_noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
     vel_noise: tuple[float, float] = (0.0, 0.0)
     init_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    robot_sets: tuple[str | tuple[str, ...], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("theta_scale", "payload_prob"):
@@ -78,12 +105,37 @@ class Randomization:
                 raise ConfigError(f"Randomization.{name} needs lo <= hi, got {(lo, hi)}")
         if self.payload_scale[0] <= 0:
             raise ConfigError("Randomization.payload_scale must be > 0")
+        object.__setattr__(self, "robot_sets", _robot_sets(self.robot_sets))
         # asked every step: computed once
         object.__setattr__(self, "_has_noise", any(self.pose_noise) or any(self.vel_noise))
 
     @property
     def has_noise(self) -> bool:
         return self._has_noise
+
+    def robot_theta(self, seeds: np.ndarray, episodes: np.ndarray, num_robots: int) -> np.ndarray | None:
+        """The nominal theta (m, R, 6) of the episodes (seeds, episodes: (m,) uint64) from
+        :attr:`robot_sets`, or None without robot sets. ConfigError if a set names another
+        number of robots than R."""
+        if not self.robot_sets:
+            return None
+        return self.robot_table(num_robots)[self.robot_set_index(seeds, episodes)]
+
+    def robot_set_index(self, seeds: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        """Which of :attr:`robot_sets` the episodes drive, (m,) int64 (one uniform each)."""
+        u = rng.uniform(seeds, episodes, 0, STREAM_ROBOTS, 1)[:, 0]
+        return np.minimum((u * len(self.robot_sets)).astype(np.int64), len(self.robot_sets) - 1)
+
+    def robot_table(self, num_robots: int) -> np.ndarray:
+        """The robot sets' theta, (sets, R, 6); ConfigError if a set names another number
+        of robots than R."""
+        table = np.empty((len(self.robot_sets), num_robots, 6))
+        for k, names in enumerate(self.robot_sets):
+            if len(names) not in (1, num_robots):
+                raise ConfigError(f"Randomization.robot_sets[{k}] names {len(names)} robots; the simulator "
+                                  f"has {num_robots} (give 1 name or {num_robots})")
+            table[k] = [preset_theta(n) for n in (names * num_robots if len(names) == 1 else names)]
+        return table
 
     def as_array(self, dt: float) -> np.ndarray:
         """[theta_scale, payload_prob, payload_time (2), payload_scale (2), init_offset (3),
@@ -143,6 +195,7 @@ class BatchSimulator:
         self.dt = config_real(dt, "dt", low=0.0, strict=True)  # [s]
         self.substeps = config_int(substeps, "substeps")
         self.randomization = randomization or Randomization()
+        self.randomization.robot_table(self.num_robots)
         if noise_method not in rng.NOISE_METHODS:
             raise ConfigError(f"unknown noise_method {noise_method!r}; known: "
                               f"{', '.join(rng.NOISE_METHODS)}")
@@ -277,12 +330,14 @@ class BatchSimulator:
         pose = self._per_formation(initial_pose, (r, 3), m, "initial_pose")
         vel = (np.zeros((m, r, 2)) if initial_velocity is None
                else self._per_formation(initial_velocity, (r, 2), m, "initial_velocity"))
-        if theta is None:  # the robot's theta, validated when it was made
+        if theta is None:  # the robot's theta (validated when it was made) or a robot set's
             nominal = np.broadcast_to(self.robot.theta, (m, r, 6))
         else:
             nominal = self._per_formation(theta, (r, 6), m, "theta")
             validate_theta(nominal)
         new_delta = 0.0 if delta is None else self._per_formation(delta, (r, 2), m, "delta")
+        if theta is None:
+            self.randomization.robot_table(r)  # a robot set of the wrong size fails here, not midway
         ep = self._ep
         if keys is not None:
             ep.seed[idx] = keys
@@ -295,6 +350,8 @@ class BatchSimulator:
         self._reset_done = True
         ep.delta[idx] = new_delta
         r = self.randomization
+        if theta is None and r.robot_sets:  # validated with num_robots before anything changed
+            nominal = r.robot_theta(ep.seed[idx], ep.episode[idx], self.num_robots)
         from formation_env.sim.kernels import start_episodes
 
         start_episodes(idx, ep.seed, ep.episode, pose, vel, nominal, r.as_array(self.dt), self._state,
