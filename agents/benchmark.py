@@ -67,7 +67,9 @@ __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies",
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
-           "learned_residual": POLICY_DIR / "ppo_residual.zip"}
+           "learned_residual": POLICY_DIR / "ppo_residual.zip",
+           "learned_replace_history": POLICY_DIR / "ppo_compensation_history.zip",
+           "learned_residual_history": POLICY_DIR / "ppo_residual_history.zip"}
 SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories", "test_robots")
 #: the scenarios whose first episode (formation 0, the first test seed) is recorded
 RECORDED = ("paper", "test_robots")
@@ -292,7 +294,8 @@ def _adaptation(rows: list[dict], episodes: dict, out: Path) -> Path | None:
     randomization = get_scenario("test_robots").randomization
     keys = formation_keys(TEST_SEED0, np.zeros(1, np.int64))  # formation 0 of the first seed
     index = randomization.robot_set_index(keys, np.zeros(1, np.uint64))
-    robots = ", ".join(randomization.robot_sets[int(index[0])])
+    names = randomization.robot_sets[int(index[0])]
+    robots = f"3 x {names[0]}" if len(names) == 1 else ", ".join(names)
     title = (f"test_robots, seed {TEST_SEED0} (robots {robots}; the compensators start from the nominal "
              f"estimates): error norms")
     return adaptation_figure(runs, "adaptive", best, title, out / "adaptation_test_robots.png")

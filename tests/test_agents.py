@@ -9,6 +9,7 @@ import pytest
 from agents.benchmark import LEARNED, markdown, summarise
 from agents.evaluation import load_method, paired_differences, rollout
 from agents.stats import mean_ci95, t_critical_975, worst_fraction_mean
+from formation_env.envs.observation import obs_dim
 
 
 def test_t_critical_values_match_tables():
@@ -77,7 +78,10 @@ def test_shipped_policies_load_and_act(name):
     meta = json.loads(path.with_suffix(".json").read_text())
     assert meta["command"].startswith("formation-env train")
     method = load_method(str(path), name)
-    obs = np.zeros((6, 29 if "replace" in name else 31), np.float32)
+    layer = "compensation" if "replace" in name else "residual"
+    history = meta["config"].get("obs_history", 0)
+    assert ("history" in name) == (history > 0)
+    obs = np.zeros((6, obs_dim(layer, history)), np.float32)
     act = method.act(obs)
     assert act.shape == (6, 2) and np.isfinite(act).all()
     a = rollout(method, "test_noise", num_seeds=2)
