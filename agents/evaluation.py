@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
+from agents.models import RECURRENT_ALGOS, SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
 from agents.stats import mean_ci95
 from formation_env.cli import UsageError, read_json_object
 from formation_env.compensation import COMPENSATORS
@@ -73,12 +73,28 @@ class Method:
     env_kwargs: dict[str, Any]
     model: Any = None  # SB3 model, or None for a zero residual (a baseline)
     source: dict[str, Any] = field(default_factory=dict)  # what it is and where from (the JSON's "methods")
+    #: whether the model's predict carries a state (RecurrentPPO's LSTM): act then passes
+    #: the state of the last call and the episode starts, as SB3's own evaluation does
+    recurrent: bool = False
+    _state: Any = field(default=None, repr=False)
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic actions, one row per VecEnv slot."""
+    def reset_state(self) -> None:
+        """Forget the recurrent state (before a new rollout)."""
+        self._state = None
+
+    def act(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """Deterministic actions, one row per VecEnv slot. ``episode_start`` (bool per slot:
+        its episode begins with this observation) resets a recurrent model's state there;
+        None: every slot starts (a recurrent model's first call)."""
         if self.model is None:
             return np.zeros((obs.shape[0], 2), np.float32)
-        action, _ = self.model.predict(obs, deterministic=True)
+        if not self.recurrent:
+            action, _ = self.model.predict(obs, deterministic=True)
+            return action
+        if episode_start is None:
+            episode_start = np.ones(obs.shape[0], dtype=bool)
+        action, self._state = self.model.predict(obs, state=self._state, episode_start=episode_start,
+                                                 deterministic=True)
         return action
 
 
@@ -134,6 +150,8 @@ def zip_algorithms(path: Path) -> tuple[str, ...]:
         return ("ppo",) if "clip_range" in data else ("a2c",) if "vf_coef" in data else ()
     if module == "stable_baselines3.sac.policies":
         return ("sac",)
+    if module == "sb3_contrib.common.recurrent.policies":
+        return ("recurrent_ppo",)
     if module == "stable_baselines3.td3.policies":
         ddpg_settings = {"policy_delay": 1, "target_noise_clip": 0.0, "target_policy_noise": 0.1}
         ddpg = all(data.get(k) == v for k, v in ddpg_settings.items())
@@ -242,7 +260,7 @@ def load_method(spec: str, name: str | None = None, given: PolicySpec | None = N
         kwargs.update(residual_base=env.core.residual_base, residual_scale=env.core.residual_scale.tolist())
     source = {"path": display_path(path), "algo": resolved.algo, "env": kwargs, "settings_from": origin,
               "algo_from": algo_from}
-    return Method(name or path.stem, kwargs, model, source)
+    return Method(name or path.stem, kwargs, model, source, recurrent=resolved.algo in RECURRENT_ALGOS)
 
 
 def is_exported(path: Path) -> bool:
@@ -341,6 +359,8 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     trace: dict[str, list[np.ndarray]] = {k: [] for k in ("t", "q", "q_des", "q_err", "pose", "velocity",
                                                           "v_ref")}
     estimates: dict[str, list[np.ndarray]] = {"theta_hat": [], "theta": []}
+    method.reset_state()
+    starts = np.ones(venv.num_envs, dtype=bool)  # every slot's episode begins
     while not done_once.all():
         if record and not done_once[0]:
             s = venv.core.signals
@@ -350,7 +370,8 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
             if theta_hat is not None:  # (at t: the estimates the next step compensates with)
                 estimates["theta_hat"].append(theta_hat[0])
             estimates["theta"].append(venv.core.sim.theta[0])
-        obs, rewards, dones, infos = venv.step(method.act(obs))
+        obs, rewards, dones, infos = venv.step(method.act(obs, starts))
+        starts = dones  # an auto-reset slot's next observation begins its episode
         if record and not done_once[0]:
             trace["v_ref"][-1] = np.array(venv.core.signals["v_ref"][0])  # what this step applied
         running = ~done_once

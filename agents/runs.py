@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.models import SIDECAR_FORMAT, algo_class, check_choice
+from agents.models import RECURRENT_ALGOS, SIDECAR_FORMAT, algo_class, check_choice, policy_name
 from formation_env.cli import UsageError, check_output_dir
 from formation_env.errors import ConfigError
 from formation_env.files import finite_or_none
@@ -121,7 +121,7 @@ class TrainConfig:
         policy_kwargs = self.algo_kwargs.get("policy_kwargs", {})
         if not isinstance(policy_kwargs, dict):
             raise ConfigError(f"algo_kwargs.policy_kwargs must be an object, got {policy_kwargs!r}")
-        policy = cls.policy_aliases["MlpPolicy"]
+        policy = cls.policy_aliases[policy_name(self.algo)]
         _check_keywords("algo_kwargs.policy_kwargs", policy_kwargs, policy.__init__, policy.__name__,
                         ("observation_space", "action_space", "lr_schedule"))
         return dataclasses.replace(self, residual_scale=scale, reward=reward, **counts)
@@ -138,6 +138,12 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "sac": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.95,
             "train_freq": 1, "gradient_steps": 1, "learning_starts": 5_000,
             "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64, 64]}},
+    # PPO's settings around one 64-unit LSTM (the actor's; the critic is an MLP: half the
+    # recurrent cost), so the two differ only in the memory
+    "recurrent_ppo": {"n_steps": 256, "batch_size": 1536, "n_epochs": 5, "learning_rate": 3e-4,
+                      "gamma": 0.95, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+                      "policy_kwargs": {"log_std_init": -1.0, "net_arch": [64], "lstm_hidden_size": 64,
+                                        "enable_critic_lstm": False}},
 }
 
 
@@ -227,7 +233,8 @@ def validate(cfg: TrainConfig, model: Any, timesteps: int) -> tuple[dict[str, An
     from agents.evaluation import Method, rollout
 
     env_kwargs = {k: v for k, v in cfg.env_kwargs().items() if k != "scenario"}
-    runs = rollout(Method("validation", env_kwargs, model), cfg.scenario, cfg.eval_episodes, VALIDATION_SEED)
+    method = Method("validation", env_kwargs, model, recurrent=cfg.algo in RECURRENT_ALGOS)
+    runs = rollout(method, cfg.scenario, cfg.eval_episodes, VALIDATION_SEED)
     reward, iae_p, iae_s = (float(np.mean(runs[k])) for k in ("return", "IAE_P", "IAE_S"))
     return runs, {"timesteps": int(timesteps), "mean_reward": finite_or_none(reward),
                   "IAE_P": finite_or_none(iae_p), "IAE_S": finite_or_none(iae_s),

@@ -38,7 +38,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice
+from agents.models import SB3_ALGOS, SIDECAR_FORMAT, algo_class, check_choice, policy_name
 from agents.runs import (
     ALGO_DEFAULTS,
     LAYERS,
@@ -229,7 +229,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
     try:  # SB3 checks values (types, batch sizes) here; nothing is written before learn()
         # a copy: SB3 edits policy_kwargs in place (SAC adds use_sde), which would change
         # ALGO_DEFAULTS for the next run and the record below
-        model = cls("MlpPolicy", venv, seed=cfg.seed, device="cpu", verbose=0,
+        model = cls(policy_name(cfg.algo), venv, seed=cfg.seed, device="cpu", verbose=0,
                     tensorboard_log=str(out / "tb"), **copy.deepcopy(kwargs))
     except (TypeError, ValueError, AssertionError) as exc:
         raise ConfigError(f"algo_kwargs rejected by {cls.__name__}: {type(exc).__name__}: {exc}") from exc

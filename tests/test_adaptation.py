@@ -227,3 +227,50 @@ def test_a_recorded_adaptive_run_has_its_estimates_and_the_true_theta(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="has no estimates"):
         adaptation_figure(runs, "none", "adaptive", "x", tmp_path / "b.png")
+
+
+# ---------------------------------------------------------------- recurrent policies
+def test_a_recurrent_policy_trains_and_evaluation_carries_its_state(tmp_path):
+    from agents.evaluation import zip_algorithms
+    from agents.train import TrainConfig, train
+
+    cfg = TrainConfig(algo="recurrent_ppo", layer="compensation", scenario="train_robots", timesteps=1536,
+                      num_envs=2, eval_every=1536, eval_episodes=2, checkpoints=0,
+                      algo_kwargs={"n_steps": 256, "batch_size": 384})
+    best = train(cfg, tmp_path, [])
+    assert zip_algorithms(best) == ("recurrent_ppo",)
+    method = load_method(str(best))
+    assert method.recurrent and method.env_kwargs["action_layer"] == "compensation"
+    # SB3's own evaluation loop (evaluate_policy's state handling) on the same episode
+    venv = make_vec_env(1, scenario="test_robots", action_layer="compensation")
+    venv.seed(5)
+    obs, state, starts = venv.reset(), None, np.ones(3, dtype=bool)
+    expected, observed = [], []
+    for _ in range(40):
+        action, state = method.model.predict(obs, state=state, episode_start=starts, deterministic=True)
+        expected.append(action)
+        observed.append(obs)
+        obs, _, starts, _ = venv.step(action)
+    method.reset_state()
+    got = [method.act(observed[0])] + [method.act(o, np.zeros(3, dtype=bool)) for o in observed[1:]]
+    np.testing.assert_array_equal(np.array(got), np.array(expected))
+    # the state matters: restarting it every step gives other actions
+    fresh = [method.act(o, np.ones(3, dtype=bool)) for o in observed]
+    assert not np.array_equal(np.array(fresh), np.array(expected))
+    # the sidecar's validation of this model is what rollout gives on the validation seeds
+    from agents.runs import VALIDATION_SEED
+
+    meta = json.loads(best.with_suffix(".json").read_text())
+    runs = rollout(method, "train_robots", num_seeds=2, seed0=VALIDATION_SEED)
+    entry = [e for e in meta["evaluations"] if e["timesteps"] == meta["model"]["timesteps"]][-1]
+    assert float(np.mean(runs["IAE_P"])) == pytest.approx(entry["IAE_P"], rel=1e-12)
+
+
+def test_recurrent_ppo_without_sb3_contrib_is_one_clear_error(monkeypatch):
+    import sys
+
+    from agents.models import algo_class
+
+    monkeypatch.setitem(sys.modules, "sb3_contrib", None)
+    with pytest.raises(ConfigError, match="algo recurrent_ppo needs sb3-contrib"):
+        algo_class("recurrent_ppo")
