@@ -231,6 +231,7 @@ def test_a_recorded_adaptive_run_has_its_estimates_and_the_true_theta(tmp_path):
 
 # ---------------------------------------------------------------- recurrent policies
 def test_a_recurrent_policy_trains_and_evaluation_carries_its_state(tmp_path):
+    pytest.importorskip("sb3_contrib")  # the zoo extra's (scripts/test.sh installs it)
     from agents.evaluation import zip_algorithms
     from agents.train import TrainConfig, train
 
