@@ -147,7 +147,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
-def _versions() -> dict[str, str]:
+def _versions() -> dict[str, Any]:
     import gymnasium
     import numpy
     import stable_baselines3
@@ -158,12 +158,21 @@ def _versions() -> dict[str, str]:
     out = {"python": platform.python_version(), "formation_env": formation_env.__version__,
            "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
            "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
+    return {**out, **git_state(Path(__file__).resolve().parent)}
+
+
+def git_state(directory: Path) -> dict[str, Any]:
+    """``git_commit`` (HEAD) and ``git_dirty`` (tracked files differ from it: the run's code
+    is not that commit's) of the checkout holding ``directory``; {} outside one."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True, cwd=directory,
+                              check=True).stdout.strip()
+
     try:
-        out["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                           cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
+        return {"git_commit": git("rev-parse", "HEAD"),
+                "git_dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
     except (OSError, subprocess.CalledProcessError):
-        pass
-    return out
+        return {}
 
 
 def sidecar(cfg: TrainConfig, command: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:

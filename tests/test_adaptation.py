@@ -275,3 +275,22 @@ def test_recurrent_ppo_without_sb3_contrib_is_one_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "sb3_contrib", None)
     with pytest.raises(ConfigError, match="algo recurrent_ppo needs sb3-contrib"):
         algo_class("recurrent_ppo")
+
+
+def test_the_sidecar_says_whether_the_code_was_its_commit(tmp_path):
+    import subprocess
+
+    from agents.runs import git_state
+
+    assert git_state(tmp_path) == {}  # not a checkout
+    run = lambda *a: subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)  # noqa: E731
+    run("init", "-q")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    run("add", "code.py")
+    run("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True, text=True).stdout
+    assert git_state(tmp_path) == {"git_commit": head.strip(), "git_dirty": False}
+    (tmp_path / "new.py").write_text("")  # untracked files do not change the code that ran
+    assert git_state(tmp_path)["git_dirty"] is False
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_state(tmp_path)["git_dirty"] is True
