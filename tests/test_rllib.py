@@ -14,6 +14,7 @@ import pytest
 from agents.cli import main as cli
 from agents.rllib_train import rllib_settings
 from agents.train import ALGO_DEFAULTS, TrainConfig
+from formation_env.envs.observation import obs_dim
 from formation_env.errors import ConfigError
 
 # ------------------------------------------------------------------ without Ray
@@ -115,11 +116,13 @@ def test_the_env_passes_rllibs_multi_agent_check(ray_local) -> None:
 
 @pytest.fixture(scope="module")
 def rllib_run(ray_local, tmp_path_factory) -> Path:
-    """Two PPO iterations (2 x 3072 robot-slot steps) with one remote env runner."""
+    """Two PPO iterations (2 x 3072 robot-slot steps) with one remote env runner, on
+    observations with a 2-step history (obs_history: env_config carries it)."""
     from agents.rllib_train import train_rllib
 
     out = tmp_path_factory.mktemp("rllib") / "run"
-    cfg = TrainConfig(num_envs=4, timesteps=6000, eval_episodes=2, eval_every=3000, scenario="train")
+    cfg = TrainConfig(num_envs=4, timesteps=6000, eval_episodes=2, eval_every=3000, scenario="train",
+                      obs_history=2)
     lines: list[str] = []
     export = train_rllib(cfg, out, ["--backend", "rllib"], num_env_runners=1, log=lines.append)
     assert export == out / "final_model.pt"
@@ -133,6 +136,7 @@ def test_rllib_training_writes_a_checkpoint_and_an_exported_policy(rllib_run: Pa
     assert not any(p.name.startswith(".") for p in out.iterdir())  # no temporary left
     side = json.loads((out / "final_model.json").read_text())
     assert side["backend"] == "rllib" and side["config"]["layer"] == "residual"
+    assert side["config"]["obs_history"] == 2
     assert side["timesteps_done"] == 6144 and side["rllib"]["iterations"] == 2
     assert side["rllib"]["num_env_runners"] == 1
     t = side["timers"]  # per-iteration values summed (not RLlib's EMAs): within the wall time
@@ -150,8 +154,8 @@ def test_evaluate_loads_the_checkpoint_and_the_export_alike(rllib_run: Path) -> 
     exported = load_method(str(rllib_run / "final_model.pt"))
     checkpoint = load_method(str(rllib_run / "checkpoint"))
     assert exported.env_kwargs["action_layer"] == "residual"
-    assert exported.env_kwargs == checkpoint.env_kwargs
-    obs = np.random.default_rng(0).uniform(-2, 2, (7, 31)).astype(np.float32)
+    assert exported.env_kwargs == checkpoint.env_kwargs and exported.env_kwargs["obs_history"] == 2
+    obs = np.random.default_rng(0).uniform(-2, 2, (7, obs_dim("residual", 2))).astype(np.float32)
     a1, a2 = exported.act(obs), checkpoint.act(obs)
     np.testing.assert_allclose(a1, a2, rtol=0, atol=1e-6)
     # independent truth: the RLModule's own deterministic action (the Gaussian's mean), clipped
