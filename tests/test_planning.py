@@ -189,6 +189,31 @@ def test_random_plan_bounds():
         assert np.all(robot_speed < 0.75)
 
 
+@pytest.mark.parametrize("kwargs", [{}, {"transition": 5.0}, {"transition": 8.0},
+                                    {"num_switches": 0}, {"side_range": (0.2, 3.0), "families": ("smooth",)}])
+def test_a_certified_random_schedule_passes_the_checks_it_skips(kwargs):
+    """RandomPlanSpec skips ShapeSchedule's checks only where the ranges guarantee them: the
+    same draw, checked, is the same schedule (transition = switch_gap low is not certified:
+    the running sum of the gaps may round below it, so those plans keep the checks)."""
+    spec = P.families.RandomPlanSpec.build(**kwargs)
+    assert spec.shape_certified == (kwargs.get("transition", 0.0) < 8.0)
+    seeds = np.arange(500, dtype=np.uint64)
+    plan = spec.draw(seeds, np.full(500, 3, dtype=np.uint64))
+    checked = P.ShapeSchedule(plan.shape.times, plan.shape.shapes, plan.shape.transition)
+    for name in ("times", "shapes", "transition"):
+        np.testing.assert_array_equal(getattr(checked, name), getattr(plan.shape, name))
+    again = P.random_plan(seeds, np.full(500, 3, dtype=np.uint64), **kwargs)
+    np.testing.assert_array_equal(again.shape.shapes, plan.shape.shapes)
+
+
+def test_an_uncertified_random_schedule_is_still_checked():
+    """Sides below the geometry's MIN_DISTANCE: not certified, and the check catches them."""
+    spec = P.families.RandomPlanSpec.build(side_range=(1e-8, 2e-8))
+    assert not spec.shape_certified
+    with pytest.raises(DegenerateFormationError, match="not a triangle"):
+        spec.draw(np.arange(4, dtype=np.uint64), np.zeros(4, dtype=np.uint64))
+
+
 def test_random_plan_shapes_feasible_during_transitions():
     plan = P.random_plan(5, n=64, transition=8.0, side_range=(0.3, 2.0),
                          angle_range=(0.05, np.pi - 0.05))

@@ -31,6 +31,8 @@ import numpy as np
 
 from formation_env.errors import ConfigError
 from formation_env.planning import PLAN_NAMES, FormationPlan, make_plan, random_plan, tabulate
+from formation_env.planning._args import _episodes, _seeds
+from formation_env.planning.families import RandomPlanSpec
 from formation_env.sim.simulator import Randomization
 from formation_env.validation import config_real
 
@@ -173,7 +175,7 @@ class Scenario:
         n = len(seeds)
         plan = self.plan
         if plan == "random":
-            return random_plan(seeds, episodes, **self.plan_kwargs)
+            return self._random_spec.draw(_seeds(seeds, None), _episodes(episodes, n))
         if isinstance(plan, str):
             return self._single_plan.select(np.zeros(n, dtype=np.int64))
         if isinstance(plan, FormationPlan):
@@ -187,6 +189,11 @@ class Scenario:
                                   f"of {n} formations, got {got}")
         out.require_grid(dt)
         return out
+
+    @cached_property
+    def _random_spec(self) -> RandomPlanSpec:
+        """random_plan's keywords, checked once (at the first plan, as before)."""
+        return RandomPlanSpec.build(**self.plan_kwargs)
 
     @cached_property
     def _single_plan(self) -> FormationPlan:

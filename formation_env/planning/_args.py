@@ -74,6 +74,9 @@ def _batch_size(n: object) -> int:
 
 def _seeds(seeds: object, n: int | None) -> np.ndarray:
     """(N,) uint64 formation seeds: an array, or a scalar s giving s, s+1, ..., s+n-1."""
+    if isinstance(seeds, np.ndarray) and seeds.dtype == np.uint64 and seeds.ndim == 1 and seeds.size \
+            and n is None:
+        return seeds  # an env's own keys, at every partial reset: nothing to check
     arr = np.asarray(seeds)
     if arr.dtype.kind not in "iu" or arr.ndim > 1:
         raise ConfigError(f"seeds must be a non-negative integer or 1-D integer array, "
@@ -91,6 +94,8 @@ def _seeds(seeds: object, n: int | None) -> np.ndarray:
 
 
 def _episodes(episode: object, n: int) -> np.ndarray:
+    if isinstance(episode, np.ndarray) and episode.dtype == np.uint64 and episode.shape == (n,):
+        return episode
     arr = np.asarray(episode)
     if arr.dtype.kind not in "iu" or np.any(arr < 0) or arr.shape not in ((), (n,)):
         raise ConfigError(f"episode must be a non-negative integer or ({n},) integer array, "

@@ -9,11 +9,13 @@ whatever the batch size; its arithmetic runs compiled
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from formation_env.errors import ConfigError
+from formation_env.geometry.constants import MIN_DISTANCE, MIN_SIN_BETA
 from formation_env.planning._args import (
     _batch_size,
     _config_array,
@@ -200,48 +202,103 @@ def random_plan(
     (up to 1.875 |dS| / T), so keep T large (>= 8 s) if the bound matters.
     """
     seeds_arr = _seeds(seeds, n)
-    count = seeds_arr.size
-    episodes = _episodes(episode, count)
-    families = tuple(families)
-    if not families or any(f not in FAMILIES for f in families):
-        raise ConfigError(f"families must be a non-empty subset of {FAMILIES}, got {families!r}")
-    v_lo, v_hi = _range(speed_range, "speed_range")
-    r_min = float(_positive(min_turn_radius, "min_turn_radius"))
-    box = float(_config_array(start_box, "start_box"))
-    if box < 0:
-        raise ConfigError(f"start_box must be >= 0 m, got {start_box!r}")
-    s_lo, s_hi = _range(side_range, "side_range")
-    b_lo, b_hi = _range(angle_range, "angle_range", 0.0, np.pi)
-    g_lo, g_hi = _range(switch_gap, "switch_gap")
-    if isinstance(num_switches, bool) or not isinstance(num_switches, (int, np.integer)) or (
-            num_switches < 0):
-        raise ConfigError(f"num_switches must be an integer >= 0, got {num_switches!r}")
-    width = float(_config_array(transition, "transition"))
-    if width < 0 or g_lo < width:
-        raise ConfigError(f"transition must be in [0, switch_gap low = {g_lo}] s, got {width!r}")
-    m = int(num_switches)
+    spec = RandomPlanSpec.build(families, speed_range=speed_range, min_turn_radius=min_turn_radius,
+                                start_box=start_box, side_range=side_range, angle_range=angle_range,
+                                switch_gap=switch_gap, num_switches=num_switches, transition=transition)
+    return spec.draw(seeds_arr, _episodes(episode, seeds_arr.size))
 
-    from formation_env.planning.kernels import random_plan_rows
 
-    u = uniform(seeds_arr, episodes, _PLAN_STEP, STREAM_RESET, _L_SCHEDULE + m + 3 * (m + 1))
-    # the arithmetic per formation, compiled (the numpy form was ~60 small array operations)
-    codes = np.array([FAMILIES.index(f) for f in families], dtype=np.int64)
-    cst = np.array([v_lo, v_hi, r_min, box, s_lo, s_hi, b_lo, b_hi, g_lo, g_hi,
-                    _SMOOTH_SLOPE, 1.0 + _SMOOTH_SLOPE**2, _SMOOTH_FREQ[0],
-                    _SMOOTH_FREQ[1] - _SMOOTH_FREQ[0], _LEMNISCATE_RATIO[0],
-                    _LEMNISCATE_RATIO[1] - _LEMNISCATE_RATIO[0], _LEMNISCATE_CURVATURE])
-    family = np.empty(count, dtype=np.int64)
-    offset, velocity = np.empty((count, 2)), np.zeros((count, 2))
-    amp, freq, phase = np.zeros((3, count, 2, _SMOOTH_TERMS))
-    times, shapes = np.empty((count, m)), np.empty((count, m + 1, 3))
-    random_plan_rows(u, codes, cst, family, offset, velocity, amp, freq, phase, times, shapes)
-    arrays = (offset, velocity, amp, freq, phase)
-    if _MIN_SPEED_FRACTION * v_lo > MIN_PATH_SPEED and all(np.isfinite(a).all() for a in arrays):
-        # every family keeps its speed >= 0.467 v_lo (see the docstring): certified by
-        # construction, so SinusoidPath's own check (which samples each lemniscate, ~0.1 ms
-        # for the ~36 plans an env of 4096 formations redraws per step) can only pass
-        path = SinusoidPath._trusted(**dict(zip(_PATH_FIELDS, arrays, strict=True)))
-    else:
-        path = SinusoidPath(*arrays)
-    schedule = ShapeSchedule(times, shapes, width)
-    return FormationPlan(path, schedule, np.asarray(families)[family])
+@dataclass(frozen=True, eq=False)
+class RandomPlanSpec:
+    """:func:`random_plan`'s keywords, checked once (:meth:`build`), and its draw
+    (:meth:`draw`): an env re-plans the ~36 formations whose episodes end at every step of a
+    4096-formation batch, and re-checking the same keywords each time cost more than the
+    draw (~0.1 ms a step). Scenarios build theirs at their first plan.
+
+    Attributes:
+        families: the allowed path families (names of :data:`FAMILIES`).
+        codes: (F,) int64 their indices into FAMILIES (the kernel's family codes).
+        constants: the kernel's cst row (see :func:`~formation_env.planning.kernels.random_plan_rows`).
+        num_switches: M.
+        transition: the shape transition [s].
+        path_certified: every drawn path keeps its speed >= MIN_PATH_SPEED (by construction,
+            see random_plan), so SinusoidPath's sampling check is skipped.
+        shape_certified: every drawn schedule is valid by construction (sides >= MIN_DISTANCE,
+            sin betaF >= MIN_SIN_BETA at both ends of the angle range (sin is concave on
+            (0, pi): its minimum there is at an end), gaps above the transition by more than
+            the rounding of the running sum of times), so ShapeSchedule's checks are skipped.
+    """
+
+    families: tuple[str, ...]
+    codes: np.ndarray
+    constants: np.ndarray
+    num_switches: int
+    transition: float
+    path_certified: bool
+    shape_certified: bool
+
+    @classmethod
+    def build(cls, families: Sequence[str] = FAMILIES, *, speed_range: Sequence[float] = (0.1, 0.4),
+              min_turn_radius: float = 1.5, start_box: float = 2.0,
+              side_range: Sequence[float] = (0.6, 1.6),
+              angle_range: Sequence[float] = (np.pi / 8, np.pi / 2),
+              switch_gap: Sequence[float] = (8.0, 30.0), num_switches: int = 4,
+              transition: float = 0.0) -> RandomPlanSpec:
+        """The checked configuration of :func:`random_plan` (its keywords, same meaning and
+        defaults; ConfigError naming the bad one)."""
+        families = tuple(families)
+        if not families or any(f not in FAMILIES for f in families):
+            raise ConfigError(f"families must be a non-empty subset of {FAMILIES}, got {families!r}")
+        v_lo, v_hi = _range(speed_range, "speed_range")
+        r_min = float(_positive(min_turn_radius, "min_turn_radius"))
+        box = float(_config_array(start_box, "start_box"))
+        if box < 0:
+            raise ConfigError(f"start_box must be >= 0 m, got {start_box!r}")
+        s_lo, s_hi = _range(side_range, "side_range")
+        b_lo, b_hi = _range(angle_range, "angle_range", 0.0, np.pi)
+        g_lo, g_hi = _range(switch_gap, "switch_gap")
+        if isinstance(num_switches, bool) or not isinstance(num_switches, (int, np.integer)) or (
+                num_switches < 0):
+            raise ConfigError(f"num_switches must be an integer >= 0, got {num_switches!r}")
+        width = float(_config_array(transition, "transition"))
+        if width < 0 or g_lo < width:
+            raise ConfigError(f"transition must be in [0, switch_gap low = {g_lo}] s, got {width!r}")
+        m = int(num_switches)
+        codes = np.array([FAMILIES.index(f) for f in families], dtype=np.int64)
+        cst = np.array([v_lo, v_hi, r_min, box, s_lo, s_hi, b_lo, b_hi, g_lo, g_hi,
+                        _SMOOTH_SLOPE, 1.0 + _SMOOTH_SLOPE**2, _SMOOTH_FREQ[0],
+                        _SMOOTH_FREQ[1] - _SMOOTH_FREQ[0], _LEMNISCATE_RATIO[0],
+                        _LEMNISCATE_RATIO[1] - _LEMNISCATE_RATIO[0], _LEMNISCATE_CURVATURE])
+        # the running sum of M gaps rounds by <= M ulp(M g_hi): a margin of 1e-12 M g_hi is ample
+        shape_ok = (s_lo >= MIN_DISTANCE and min(np.sin(b_lo), np.sin(b_hi)) >= MIN_SIN_BETA
+                    and g_lo - width > 1e-12 * max(m, 1) * g_hi)
+        return cls(families, codes, cst, m, width, _MIN_SPEED_FRACTION * v_lo > MIN_PATH_SPEED,
+                   bool(shape_ok))
+
+    def draw(self, seeds: np.ndarray, episodes: np.ndarray) -> FormationPlan:
+        """The plans of formations (seeds[k], episodes[k]): (N,) uint64 each (as
+        :func:`random_plan` makes them)."""
+        from formation_env.planning.kernels import random_plan_rows
+
+        count, m = seeds.size, self.num_switches
+        u = uniform(seeds, episodes, _PLAN_STEP, STREAM_RESET, _L_SCHEDULE + m + 3 * (m + 1))
+        # the arithmetic per formation, compiled (the numpy form was ~60 small array operations)
+        family = np.empty(count, dtype=np.int64)
+        offset, velocity = np.empty((count, 2)), np.zeros((count, 2))
+        amp, freq, phase = np.zeros((3, count, 2, _SMOOTH_TERMS))
+        times, shapes = np.empty((count, m)), np.empty((count, m + 1, 3))
+        random_plan_rows(u, self.codes, self.constants, family, offset, velocity, amp, freq, phase,
+                         times, shapes)
+        arrays = (offset, velocity, amp, freq, phase)
+        if self.path_certified and all(np.isfinite(a).all() for a in arrays):
+            # every family keeps its speed >= 0.467 v_lo (see random_plan): certified by
+            # construction, so SinusoidPath's own check (which samples each lemniscate, ~0.1 ms
+            # for the ~36 plans an env of 4096 formations redraws per step) can only pass
+            path = SinusoidPath._trusted(**dict(zip(_PATH_FIELDS, arrays, strict=True)))
+        else:
+            path = SinusoidPath(*arrays)
+        if self.shape_certified:
+            schedule = ShapeSchedule._trusted(times, shapes, np.full(count, self.transition))
+        else:
+            schedule = ShapeSchedule(times, shapes, self.transition)
+        return FormationPlan(path, schedule, np.asarray(self.families)[family])
