@@ -179,6 +179,30 @@ def test_the_ziggurat_is_the_documented_algorithm_lane_by_lane():
             assert got[n, lane] == _ziggurat_reference(int(seeds[n]), 3, 17, rng.STREAM_NOISE, lane)
 
 
+def test_the_ziggurat_rows_with_rejected_lanes_are_the_documented_algorithm():
+    """The compiled row accepts every lane's first word, then redraws the rejected lanes
+    alone: rows holding a rejected lane of each kind (a wedge, and the base strip's tail,
+    idx 0) match the reference in all 15 lanes."""
+    from formation_env.sim.kernels import _ZIG_K
+
+    wedge, tail = [], []
+    for seed in range(60_000):
+        base = counter_base(seed, 3, 17, rng.STREAM_NOISE)
+        for lane in range(15):
+            r = mix(base ^ (((lane + 1) * GOLDEN) & MASK))  # word 0
+            idx, rabs = r & 0xFF, (r >> 9) & ((1 << 52) - 1)
+            if rabs >= int(_ZIG_K[idx]):
+                (tail if idx == 0 else wedge).append(seed)
+        if len(wedge) >= 5 and tail:
+            break
+    assert len(wedge) >= 5 and tail
+    seeds = np.array(wedge[:5] + tail[:1], dtype=np.uint64)
+    got = rng.ziggurat_normal(seeds, 3, 17, rng.STREAM_NOISE, 15)
+    for n in range(seeds.size):
+        for lane in range(15):
+            assert got[n, lane] == _ziggurat_reference(int(seeds[n]), 3, 17, rng.STREAM_NOISE, lane)
+
+
 def test_the_ziggurat_looks_normal_in_the_bulk_and_the_tails():
     z = rng.ziggurat_normal(np.arange(400_000, dtype=np.uint64), 1, 5, rng.STREAM_NOISE, 15)
     v = z.ravel()  # 6 M draws

@@ -57,7 +57,15 @@ from formation_env.envs.constants import (
     OBS_V_REF_BASE,
     OBS_VELOCITY,
 )
-from formation_env.geometry.kernels import degenerate, forward_trig, inverse_cs, norm2, wrap
+from formation_env.geometry.kernels import (
+    SMALL_ANGLE,
+    degenerate,
+    forward_trig,
+    inverse_cs,
+    norm2,
+    small_angle_cos_sin,
+    wrap,
+)
 from formation_env.planning.kernels import path_pose, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
 from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
@@ -369,6 +377,7 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
     finite, cpsi, spsi, q_trig = w.finite, w.cpsi, w.spsi, w.q_trig
     noise, std = cfg.noise, cfg.noise_std
     uni = np.empty(2 * NOISE_LANES)
+    words = np.empty(NOISE_LANES, np.uint64)  # the ziggurat's scratch
     z = np.zeros(NOISE_LANES)  # stays 0 without noise
     stream = np.uint64(STREAM_NOISE)
     x = np.empty(6)
@@ -388,7 +397,7 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
             uniform_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, uni)
             box_muller_row(uni, z)
         elif noise == NOISE_ZIGGURAT:
-            ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z)
+            ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z, words)
         for i in range(3):
             for c in range(3):
                 pose[n, i, c] = state[c, n, i] + z[5 * i + c] * std[c]
@@ -398,8 +407,12 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
             vel[n, i, 0] = state[3, n, i] + z[5 * i + 3] * std[3]
             vel[n, i, 1] = state[4, n, i] + z[5 * i + 4] * std[4]
             x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
-            if stepping and finite[k] and e_psi == 0.0:  # the integrator's: three sincos saved
-                cpsi[k, i], spsi[k, i] = trig[0, n, i], trig[1, n, i]
+            if stepping and finite[k] and abs(e_psi) < SMALL_ANGLE:
+                # the integrator's cos, sin turned by the noise (exactly them without noise):
+                # three libm sincos per formation saved
+                c_e, s_e = small_angle_cos_sin(e_psi)
+                c, s = trig[0, n, i], trig[1, n, i]
+                cpsi[k, i], spsi[k, i] = c * c_e - s * s_e, s * c_e + c * s_e
             else:
                 cpsi[k, i], spsi[k, i] = math.cos(pose[n, i, 2]), math.sin(pose[n, i, 2])
         r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])

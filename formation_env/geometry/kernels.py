@@ -36,6 +36,27 @@ def wrap(angle):  # pragma: no cover - compiled
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+#: |e| below this: :func:`small_angle_cos_sin` sums Taylor series (the first omitted terms
+#: are < 3e-21 relative there, far below float64's 1.1e-16)
+SMALL_ANGLE = 0.25
+
+
+@inline
+def small_angle_cos_sin(e):  # pragma: no cover - compiled
+    """(cos e, sin e) for |e| < SMALL_ANGLE [rad]: their Taylor series to e^14 and e^13 in
+    Horner form, ~14 multiply-adds (the reciprocals are constants, folded when compiled)
+    instead of a libm sincos (several times the cost). For the sensor noise on a heading:
+    cos(psi + e), sin(psi + e) are then one rotation of the integrator's (cos psi, sin psi)."""
+    e2 = e * e
+    s = 1.0 - e2 * (1.0 / 156.0)
+    for k in (110.0, 72.0, 42.0, 20.0, 6.0):  # unrolled when compiled (a literal tuple)
+        s = 1.0 - e2 * (1.0 / k) * s
+    c = 1.0 - e2 * (1.0 / 182.0)
+    for k in (132.0, 90.0, 56.0, 30.0, 12.0, 2.0):
+        c = 1.0 - e2 * (1.0 / k) * c
+    return c, e * s
+
+
 @inline
 def forward(x0, y0, x1, y1, x2, y2):  # pragma: no cover - compiled
     """K (eqs. 3-4): robot points (m) to (xF, yF, psiF, pF, qF, betaF). betaF is

@@ -103,47 +103,74 @@ def _word(base, j, c):  # pragma: no cover - compiled
 
 
 @inline
-def ziggurat_row(seed, episode, step, stream, out):  # pragma: no cover - compiled
+def ziggurat_row(seed, episode, step, stream, out, words):  # pragma: no cover - compiled
     """out (lanes,) standard normals of (seed, episode, step, stream, lane) by the ziggurat
     (numpy's Generator.normal algorithm: a layer from 8 bits, the sign from 1, a 52-bit
     magnitude; 99.3 % of draws take one word and no transcendental call). A rejected
     draw retries with the lane's next word, so each lane depends only on its own
-    counters, as with :func:`uniform_row`. ~6x cheaper than Box-Muller's log1p and cos."""
+    counters, as with :func:`uniform_row`. ~6x cheaper than Box-Muller's log1p and cos.
+
+    words: (lanes,) uint64 scratch. Every lane's first word is hashed in one loop, then
+    accepted in another with no exit (both loops the compiler can pipeline), and only
+    the rare rejected lanes (0.7 %: ~1 row of 15 lanes in 10) go through the full algorithm,
+    :func:`_ziggurat_lane`: the same numbers as that lane by lane, ~1.7x faster."""
     base = _lane_base(seed, episode, step, stream)
-    for j in range(out.shape[0]):
-        c = 0
-        while True:
-            r = _word(base, j, c)
-            c += 1
-            idx = int(r & _LOW8)
-            negative = ((r >> _S8) & np.uint64(1)) != 0
-            rabs = (r >> _S9) & _LOW52
-            x = rabs * _ZIG_W[idx]
-            if rabs < _ZIG_K[idx]:
-                break
-            if idx == 0:  # the tail beyond r: Marsaglia's exponential method
-                while True:
-                    u1 = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
-                    u2 = (_word(base, j, c + 1) >> _S11) * (1.0 / 2.0**53)
-                    c += 2
-                    xx = -_ZIG_INV_R * math.log1p(-u1)
-                    yy = -math.log1p(-u2)
-                    if yy + yy > xx * xx:
-                        break
-                x = _ZIG_R + xx
-                break
-            u = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
-            c += 1
-            if (_ZIG_F[idx - 1] - _ZIG_F[idx]) * u + _ZIG_F[idx] < math.exp(-0.5 * x * x):
-                break
-        out[j] = -x if negative else x
+    lanes = out.shape[0]
+    for j in range(lanes):
+        words[j] = _word(base, j, 0)
+    rejected = False
+    for j in range(lanes):
+        r = words[j]
+        idx = r & _LOW8
+        rabs = (r >> _S9) & _LOW52
+        x = rabs * _ZIG_W[idx]
+        out[j] = -x if ((r >> _S8) & np.uint64(1)) != 0 else x
+        rejected |= rabs >= _ZIG_K[idx]
+    if rejected:
+        for j in range(lanes):
+            r = words[j]
+            if ((r >> _S9) & _LOW52) >= _ZIG_K[r & _LOW8]:
+                out[j] = _ziggurat_lane(base, j)
+
+
+@jit
+def _ziggurat_lane(base, j):  # pragma: no cover - compiled
+    """Lane j's normal by the whole ziggurat from its word 0 (a rejected first word goes
+    on with words 1, 2, ...). Not inlined: the rare path stays out of the step's loop."""
+    c = 0
+    while True:
+        r = _word(base, j, c)
+        c += 1
+        idx = int(r & _LOW8)
+        negative = ((r >> _S8) & np.uint64(1)) != 0
+        rabs = (r >> _S9) & _LOW52
+        x = rabs * _ZIG_W[idx]
+        if rabs < _ZIG_K[idx]:
+            break
+        if idx == 0:  # the tail beyond r: Marsaglia's exponential method
+            while True:
+                u1 = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
+                u2 = (_word(base, j, c + 1) >> _S11) * (1.0 / 2.0**53)
+                c += 2
+                xx = -_ZIG_INV_R * math.log1p(-u1)
+                yy = -math.log1p(-u2)
+                if yy + yy > xx * xx:
+                    break
+            x = _ZIG_R + xx
+            break
+        u = (_word(base, j, c) >> _S11) * (1.0 / 2.0**53)
+        c += 1
+        if (_ZIG_F[idx - 1] - _ZIG_F[idx]) * u + _ZIG_F[idx] < math.exp(-0.5 * x * x):
+            break
+    return -x if negative else x
 
 
 @jit
 def ziggurat_batch(seeds, episode, step, stream, out):  # pragma: no cover - compiled
     """out (N, lanes) standard normals; seeds, episode, step: (N,) uint64; stream: uint64."""
+    words = np.empty(out.shape[1], np.uint64)
     for n in range(out.shape[0]):
-        ziggurat_row(seeds[n], episode[n], step[n], stream, out[n])
+        ziggurat_row(seeds[n], episode[n], step[n], stream, out[n], words)
 
 
 @jit
