@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from rng_reference import GOLDEN, MASK, counter_base, mix
 
 import formation_env
@@ -46,6 +48,35 @@ def test_the_kernels_noise_is_the_simulators_measurement_noise(noise_method, lay
         pose, vel = sim.measure()  # the numpy API: true state + measurement_noise()
         np.testing.assert_array_equal(s["pose"], pose)
         np.testing.assert_array_equal(s["velocity"], vel)
+
+
+@given(st.floats(-0.2499, 0.2499))
+def test_the_small_angle_cos_sin_is_libm_to_two_ulp(e):
+    from formation_env.geometry.kernels import small_angle_cos_sin
+
+    c, s = small_angle_cos_sin(e)
+    assert abs(c - math.cos(e)) <= 2 * math.ulp(math.cos(e))
+    assert abs(s - math.sin(e)) <= 2 * math.ulp(math.sin(e))
+
+
+def test_v_d_under_heading_noise_is_the_control_layers_at_the_measured_pose(noise_method):
+    """The kernel turns the integrator's (cos, sin) of each heading by its noise instead of
+    calling cos and sin of the measured heading: v_d (eqs. 6, J^-1, eq. 2) still equals the
+    numpy control layer's at the measured pose, to rounding."""
+    from formation_env.control.law import robot_velocities
+
+    venv = make_vec_env(6, scenario="test_noise", action_layer="residual", noise_method=noise_method)
+    venv.seed(3)
+    venv.reset()
+    core = venv.core
+    ctrl = core._controller.control
+    for a in np.random.default_rng(1).uniform(-1, 1, (5, 18, 2)):
+        venv.step(a)
+        s = core.signals
+        assert np.abs(s["pose"][..., 2] - core.sim.pose[..., 2]).max() > 1e-4  # the noise is there
+        want = robot_velocities(s["q"], ctrl(s["q"], s["q_des"], s["q_des_dot"]), s["pose"][..., 2],
+                                core.sim._a)
+        np.testing.assert_allclose(s["v_d"], want, rtol=0, atol=1e-12)
 
 
 def test_the_two_noise_methods_draw_different_numbers_of_the_same_counters():
