@@ -38,12 +38,14 @@ from sim_throughput import _median_rate  # noqa: E402
 import formation_env  # noqa: E402
 from formation_env.envs.sb3 import make_vec_env  # noqa: E402
 from formation_env.envs.scenarios import SCENARIOS  # noqa: E402
+from formation_env.sim.constants import DEFAULT_NOISE_METHOD, NOISE_METHODS  # noqa: E402
 
 _POOL = 64  # random action sets sampled up front and cycled through, as for the peers
 LAYERS = ("velocity", "compensation", "residual")
 
 
-def parallel_rate(seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller") -> float:
+def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
+                  noise: str = DEFAULT_NOISE_METHOD) -> float:
     """Median steps/s of one ``parallel_env`` (auto-reset when the episode ends)."""
     env = formation_env.parallel_env(action_layer=layer, scenario=scenario, noise_method=noise)
     env.reset(seed=0)
@@ -63,7 +65,7 @@ def parallel_rate(seconds: float, layer: str, scenario: str = "paper", noise: st
     return _median_rate(step, seconds, 5)
 
 
-def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = "box-muller",
+def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
              threads: int = 1) -> float:
     """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included)."""
     kwargs = {"num_threads": threads} if threads != 1 else {}  # (the default: any version)
@@ -110,8 +112,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--scenario", action="append", help="scenario to time (repeatable; default paper)")
     p.add_argument("--all-scenarios", action="store_true", help="paper, train and every test_* scenario")
     p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
-    p.add_argument("--noise-method", choices=("box-muller", "ziggurat"), default="box-muller",
-                   help="the envs' noise_method")
+    p.add_argument("--noise-method", choices=NOISE_METHODS, default=DEFAULT_NOISE_METHOD,
+                   help="the envs' noise_method (default: the library's)")
     p.add_argument("--num-threads", type=int, default=1, help="the batched env's num_threads")
     p.add_argument("--json", type=Path, help="also write the figures here")
     args = p.parse_args(argv)

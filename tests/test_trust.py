@@ -261,11 +261,17 @@ def test_set_attr_scenario_takes_effect_at_the_next_auto_reset():
 
 
 # ---------------------------------------------------------------- seeds
-def test_seeds_that_worked_before_keep_their_numbers():
-    """Fingerprints measured on the commit before the seed change (2d58123)."""
-    expected = {"velocity": 433.34574082060135, "residual": 787.0825897105024}
+@pytest.mark.parametrize(("noise_method", "expected", "single"), [
+    # measured on the commit before the seed change (2d58123); the default noise then
+    ("box-muller", {"velocity": 433.34574082060135, "residual": 787.0825897105024}, 8.2283957216423),
+    # the ziggurat, the default from issue 12 on
+    ("ziggurat", {"velocity": 431.30316705597943, "residual": 780.6175099607572}, 8.266545255784877),
+])
+def test_seeds_that_worked_before_keep_their_numbers(noise_method, expected, single):
+    """Fingerprints of seeded runs on the noisy train scenario, per noise method: a change
+    of any number (noise, dynamics, observation) must be deliberate."""
     for layer, value in expected.items():
-        v = make_vec_env(3, scenario="train", action_layer=layer)
+        v = make_vec_env(3, scenario="train", action_layer=layer, noise_method=noise_method)
         v.seed(123456789)
         o = v.reset()
         acc = [o.astype(np.float64).sum()]
@@ -273,9 +279,13 @@ def test_seeds_that_worked_before_keep_their_numbers():
             o, r, _, _ = v.step(np.full((9, 2), 0.3, np.float32))
             acc += [o.astype(np.float64).sum(), r.astype(np.float64).sum()]
         assert float(np.sum(acc)) == value, layer
-    e = formation_env.parallel_env(scenario="train", action_layer="compensation")
+    e = formation_env.parallel_env(scenario="train", action_layer="compensation", noise_method=noise_method)
     o, _ = e.reset(seed=2**62)
-    assert float(sum(x.astype(np.float64).sum() for x in o.values())) == 8.2283957216423
+    assert float(sum(x.astype(np.float64).sum() for x in o.values())) == single
+
+
+def test_the_default_noise_method_is_the_ziggurat():
+    assert formation_env.parallel_env(scenario="test_noise").unwrapped.core.sim.noise_method == "ziggurat"
 
 
 @pytest.mark.parametrize("seed", [2**63 - 1, 2**64 - 2, 2**64, 2**64 + 5, 10**30])

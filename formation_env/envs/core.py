@@ -40,6 +40,7 @@ from formation_env.envs.scenarios import Scenario, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.planning import FormationPlan, PlanTable
 from formation_env.robot.params import RobotParams, preset_theta
+from formation_env.sim.constants import DEFAULT_NOISE_METHOD
 from formation_env.sim.rng import NOISE_METHODS, entropy_seed, formation_keys
 from formation_env.sim.simulator import BatchSimulator
 from formation_env.validation import action_array, as_finite_array, config_int, config_real
@@ -159,8 +160,9 @@ class FormationCore:
         reward: reward weights.
         collision_distance: [m] two robots closer than this end the episode.
         divergence_error: ||q_err_P|| + ||q_err_S|| above this ends the episode.
-        noise_method: the sensor noise's normals, "box-muller" (default) or "ziggurat"
-            (~6x cheaper, other numbers; the noisy scenarios' largest cost at large N).
+        noise_method: the sensor noise's normals, "ziggurat" (default) or "box-muller"
+            (~6x costlier: the noisy scenarios' largest cost at large N; the default, and
+            so the numbers, up to commit 598ff52).
         num_threads: threads a step runs in (default 1). The formations are split into
             that many contiguous ranges, each stepped by the compiled kernel (which
             releases the GIL) in its own thread, the first in the caller's; the numbers
@@ -189,7 +191,7 @@ class FormationCore:
         reward: RewardWeights | None = None,
         collision_distance: float = 0.3,
         divergence_error: float = 5.0,
-        noise_method: str = "box-muller",
+        noise_method: str = DEFAULT_NOISE_METHOD,
         num_threads: int = 1,
         obs_history: int = 0,
     ) -> None:

@@ -17,7 +17,13 @@ import numpy as np
 __all__ = ["NOISE_METHODS", "STREAM_NOISE", "STREAM_OFFSET", "STREAM_RESET", "entropy_seed",
            "formation_keys", "normal", "sensor_normal", "seed_key", "uniform", "ziggurat_normal"]
 
-from formation_env.sim.constants import NOISE_METHODS, STREAM_NOISE, STREAM_OFFSET, STREAM_RESET
+from formation_env.sim.constants import (
+    DEFAULT_NOISE_METHOD,
+    NOISE_METHODS,
+    STREAM_NOISE,
+    STREAM_OFFSET,
+    STREAM_RESET,
+)
 
 
 def _counters(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int) -> tuple[np.ndarray, ...]:
@@ -63,7 +69,7 @@ def ziggurat_normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | i
 
 
 def sensor_normal(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, lanes: int,
-                  method: str = "box-muller") -> np.ndarray:
+                  method: str = DEFAULT_NOISE_METHOD) -> np.ndarray:
     """The sensor noise's normals (STREAM_NOISE) by ``method`` (one of :data:`NOISE_METHODS`)."""
     if method not in NOISE_METHODS:
         from formation_env.errors import ConfigError

@@ -20,7 +20,7 @@ from formation_env.geometry import wrap_angle
 from formation_env.robot.dynamics import coefficients, rk4_step
 from formation_env.robot.params import PRESETS, RobotParams, preset_theta, validate_theta
 from formation_env.sim import rng
-from formation_env.sim.constants import PAYLOAD_THETA_INDICES, STREAM_ROBOTS
+from formation_env.sim.constants import DEFAULT_NOISE_METHOD, PAYLOAD_THETA_INDICES, STREAM_ROBOTS
 from formation_env.sim.rng import entropy_seed, formation_keys, seed_key
 from formation_env.validation import as_finite_array, config_int, config_real
 
@@ -167,8 +167,9 @@ class BatchSimulator:
         dt: control period Ts [s] (zero-order hold of v_ref).
         substeps: RK4 substeps per control period.
         randomization: per-episode domain randomisation.
-        noise_method: how the sensor noise's normals are drawn ("box-muller", the default,
-            or "ziggurat": ~6x cheaper, other numbers; :data:`formation_env.sim.rng.NOISE_METHODS`).
+        noise_method: how the sensor noise's normals are drawn: "ziggurat" (the default) or
+            "box-muller" (~6x costlier; the default, and so the numbers, up to commit 598ff52);
+            :data:`formation_env.sim.rng.NOISE_METHODS`.
 
     State layout (components, each (N, R)): x, y [m] of the point of interest, psi [rad]
     (wrapped to [-pi, pi)), u [m/s], w [rad/s].
@@ -181,7 +182,7 @@ class BatchSimulator:
         dt: float = 0.1,
         substeps: int = 4,
         randomization: Randomization | None = None,
-        noise_method: str = "box-muller",
+        noise_method: str = DEFAULT_NOISE_METHOD,
     ) -> None:
         if isinstance(num_formations, bool) or not isinstance(num_formations, (int, np.integer)) \
                 or num_formations < 1:
