@@ -109,8 +109,9 @@ def test_a_rejected_reset_changes_nothing():
         core.reset(indices=[1, 7])
     with pytest.raises(InputError, match="options"):
         core.reset(options="test_payload")
-    with pytest.raises(InputError, match="distinct"):
-        core.reset(indices=[1, 1])
+    for repeated in ([1, 1], [0, 2, 2], [3, 0, 3]):  # sorted (the fast path) and not
+        with pytest.raises(InputError, match="distinct"):
+            core.reset(indices=repeated)
     with pytest.raises(InputError, match="integers"):
         core.reset(indices=[0.5])  # was formation 0
     assert_same_state(before, snapshot(core))

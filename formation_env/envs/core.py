@@ -407,7 +407,7 @@ class FormationCore:
             self._plans = PlanTable(new_plan)
         else:
             self._plans.write(idx, new_plan)
-        q0, _ = new_plan(np.zeros(idx.size))
+        q0, _ = new_plan(0.0)
         x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
         heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
         pose0 = np.concatenate([x0, heading[..., None]], axis=-1)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -301,4 +302,8 @@ class RandomPlanSpec:
             schedule = ShapeSchedule._trusted(times, shapes, np.full(count, self.transition))
         else:
             schedule = ShapeSchedule(times, shapes, self.transition)
-        return FormationPlan(path, schedule, np.asarray(self.families)[family])
+        return FormationPlan._trusted(path, schedule, self._family_names[family])
+
+    @cached_property
+    def _family_names(self) -> np.ndarray:
+        return np.asarray(self.families, dtype=str)

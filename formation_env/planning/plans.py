@@ -68,6 +68,15 @@ class FormationPlan:
                                _frozen(tables))
 
     @classmethod
+    def _trusted(cls, path: SinusoidPath, shape: ShapeSchedule, family: np.ndarray) -> FormationPlan:
+        """An analytic plan from parts already checked to agree (N formations each, family
+        (N,) str): no checks, no copies (a partial reset draws one every step)."""
+        obj = object.__new__(cls)
+        for name, value in (("path", path), ("shape", shape), ("family", _frozen(family)), ("tables", None)):
+            object.__setattr__(obj, name, value)
+        return obj
+
+    @classmethod
     def from_table(cls, table: TrajectoryTable, n: int = 1) -> FormationPlan:
         """n formations following ``table``. Their path and shape rows are placeholders
         (a unit-speed line along the first row's heading, its shape held) that nothing
@@ -275,7 +284,8 @@ class PlanTable:
         path, shape = other.path.padded(terms), other.shape.padded(switches)
         offset, velocity, path_terms, times, shapes, transition = self.arrays[:6]
         offset[idx], velocity[idx] = path.offset, path.velocity
-        path_terms[:, idx] = np.stack([path.amplitude, path.frequency, path.phase])
+        for k, part in enumerate((path.amplitude, path.frequency, path.phase)):  # (no np.stack copy)
+            path_terms[k, idx] = part
         times[idx], shapes[idx], transition[idx] = shape._arrays()
         self._write_tables(idx, other)
         self.family[idx] = other.family

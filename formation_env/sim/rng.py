@@ -29,8 +29,17 @@ from formation_env.sim.constants import (
 def _counters(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int) -> tuple[np.ndarray, ...]:
     seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1)
     n = seeds.shape[0]
-    return tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(c, dtype=np.uint64), (n,)))
-                 for c in (seeds, episode, step))
+    return tuple(_counter(c, n) for c in (seeds, episode, step))
+
+
+def _counter(c: object, n: int) -> np.ndarray:
+    """c as a contiguous (n,) uint64 array (the kernels' input): itself if it is one already
+    (an env's keys and episode counters at every partial reset), else broadcast."""
+    if isinstance(c, np.ndarray) and c.dtype == np.uint64 and c.shape == (n,) and c.flags.c_contiguous:
+        return c
+    if np.ndim(c) == 0:
+        return np.full(n, c, dtype=np.uint64)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(c, dtype=np.uint64), (n,)))
 
 
 def uniform(seeds: np.ndarray, episode: np.ndarray, step: np.ndarray | int, stream: int,

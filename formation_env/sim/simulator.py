@@ -285,7 +285,8 @@ class BatchSimulator:
         idx = idx.astype(np.int64).reshape(-1)
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_formations):
             raise InputError(f"indices must lie in [0, {self.num_formations}), got {idx}")
-        if np.unique(idx).size != idx.size:
+        # increasing (np.flatnonzero's, the auto-resets' every step): distinct without a sort
+        if idx.size > 1 and not (idx[1:] > idx[:-1]).all() and np.unique(idx).size != idx.size:
             raise InputError(f"indices must be distinct, got {idx}")
         return idx
 
