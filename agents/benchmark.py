@@ -46,7 +46,7 @@ from agents.evaluation import (
     paired_differences,
     rollout,
 )
-from agents.models import SB3_ALGOS
+from agents.models import SB3_ALGOS, check_choice
 from agents.plots import adaptation_figure, benchmark_figures, episode_figures
 from agents.stats import mean_ci95, worst_fraction_mean
 from formation_env.cli import (
@@ -61,6 +61,7 @@ from formation_env.cli import (
 from formation_env.envs.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.envs.scenarios import get_scenario
 from formation_env.files import atomic_write_text, strict_json
+from formation_env.sim.constants import DEFAULT_NOISE_METHOD, NOISE_METHODS
 from formation_env.validation import config_int
 
 __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies", "run_benchmark", "summarise"]
@@ -92,7 +93,8 @@ def summarise(method: str, scenario: str, runs: dict) -> dict:
 
 def run_benchmark(methods: Mapping[str, str | Method], scenarios=SCENARIOS, num_seeds: int = 20,
                   seed0: int = TEST_SEED0, reference: str = "adaptive",
-                  record: Collection[str] = RECORDED) -> tuple[list[dict], dict]:
+                  record: Collection[str] = RECORDED,
+                  noise_method: str | None = None) -> tuple[list[dict], dict]:
     """Rows for every (method, scenario) and the episodes of formation 0 on the scenarios
     in ``record`` (``{(method, scenario): baselines.reproduce.Run}``).
 
@@ -100,16 +102,19 @@ def run_benchmark(methods: Mapping[str, str | Method], scenarios=SCENARIOS, num_
     ``reference`` among them, each row also gets ``vs_<reference>``: the per-seed paired
     difference (method - reference) of IAE_P and IAE_S, mean and 95 % interval
     (:func:`agents.evaluation.paired_differences`). Every method, scenario and count is
-    checked before the first rollout."""
+    checked before the first rollout. ``noise_method``: the sensor noise's generator for
+    every rollout (None: the env's default)."""
     config_int(num_seeds, "num_seeds", low=1)
     config_int(seed0, "seed0", low=0)
     for sc in scenarios:
         get_scenario(sc)
+    if noise_method is not None:
+        check_choice("noise_method", noise_method, NOISE_METHODS)
     loaded = {name: m if isinstance(m, Method) else load_method(m, name) for name, m in methods.items()}
     rows, episodes, per_seed = [], {}, {}
     for name, method in loaded.items():
         for sc in scenarios:
-            runs = rollout(method, sc, num_seeds, seed0, record=sc in record)
+            runs = rollout(method, sc, num_seeds, seed0, record=sc in record, noise_method=noise_method)
             rows.append(summarise(name, sc, runs))
             per_seed[(name, sc)] = runs
             if sc in record:
@@ -239,6 +244,12 @@ def parse_policies(entries: list[str]) -> dict[str, Path]:
     return policies
 
 
+def _add_noise_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--noise-method", choices=NOISE_METHODS, default=DEFAULT_NOISE_METHOD,
+                   help="the sensor noise's generator in every rollout (box-muller: the default, and "
+                   "numbers, before 2026-12-18)")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = command_parser("formation-env benchmark", __doc__.split("\n")[0])
     p.add_argument("--policy", action="append", metavar="NAME=PATH", default=argparse.SUPPRESS,
@@ -251,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="test seeds per scenario (default: 20; 3 with --quick)")
     _add_outputs(p, "out/benchmark")
     p.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    _add_noise_flag(p)
     p.add_argument("--quick", action="store_true",
                    help="3 seeds, 2 scenarios, unless --seeds / --scenario say (a smoke test)")
     _add_policy_flags(p, "a --policy zip")
@@ -266,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
         methods.update({name: load_method(str(path), name) for name, path in LEARNED.items()})
     methods.update({name: load_method(str(path), name, given) for name, path in policies.items()})
     scenarios = tuple(dict.fromkeys(getattr(args, "scenario", SCENARIOS[:2] if args.quick else SCENARIOS)))
-    rows, episodes = run_benchmark(methods, scenarios, getattr(args, "seeds", 3 if args.quick else 20))
+    rows, episodes = run_benchmark(methods, scenarios, getattr(args, "seeds", 3 if args.quick else 20),
+                                   noise_method=args.noise_method)
     paper = {name: run for (name, sc), run in episodes.items() if sc == "paper"}
 
     def figures() -> list[Path]:
@@ -310,6 +323,7 @@ def main_evaluate(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=at_least(1, below=MAX_COUNT + 1), default=20,
                    help="formations (seeds) per scenario")
     p.add_argument("--seed0", type=at_least(0), default=TEST_SEED0, help="seed of formation 0")
+    _add_noise_flag(p)
     p.add_argument("--plot", action="store_true",
                    help="also write Fig. 3 style figures (trajectory, errors) of formation 0's episode on "
                    "each scenario to --out: POLICY_SCENARIO_trajectory.png, POLICY_SCENARIO_errors.png")
@@ -323,7 +337,7 @@ def main_evaluate(argv: list[str] | None = None) -> int:
         name = Path(args.policy).name
     methods = {name: load_method(args.policy, name, _policy_spec(args))}
     rows, episodes = run_benchmark(methods, scenarios, args.seeds, args.seed0,
-                                   record=scenarios if args.plot else ())
+                                   record=scenarios if args.plot else (), noise_method=args.noise_method)
     _report(rows, methods, args.out, args.json,
             (lambda: episode_figures(episodes, args.out, args.seed0)) if args.plot else None)
     return 0

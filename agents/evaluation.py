@@ -336,7 +336,7 @@ def paired_differences(own: Mapping[str, np.ndarray], reference: Mapping[str, np
 
 
 def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TEST_SEED0,
-            record: bool = False) -> dict[str, Any]:
+            record: bool = False, noise_method: str | None = None) -> dict[str, Any]:
     """Per-seed metrics (arrays (num_seeds,)) of one method on one scenario.
 
     Returns METRICS arrays, ``failure`` (bool array: collision or divergence), ``return``
@@ -345,9 +345,11 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     formation 0 as ``run``: a :class:`baselines.reproduce.Run` (t, q, q_des, q_err, robot
     positions, v, v_ref; the measured signals; the compensator's estimates theta_hat, if it
     has a model, and the robots' true theta), which :mod:`baselines.figures` draws as the
-    paper's Fig. 3.
+    paper's Fig. 3. ``noise_method``: the sensor noise's generator (None: the env's default);
+    an evaluation setting, not the policy's, so every method of a comparison gets the same.
     """
-    venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs)
+    noise = {} if noise_method is None else {"noise_method": noise_method}
+    venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs, **noise)
     venv.seed(seed0)
     obs = venv.reset()
     n = num_seeds

@@ -22,6 +22,7 @@ from agents.models import RECURRENT_ALGOS, SIDECAR_FORMAT, algo_class, check_cho
 from formation_env.cli import UsageError, check_output_dir
 from formation_env.errors import ConfigError
 from formation_env.files import finite_or_none
+from formation_env.sim.constants import DEFAULT_NOISE_METHOD, NOISE_METHODS
 from formation_env.validation import config_int, config_real
 
 __all__ = ["ALGO_DEFAULTS", "LAYERS", "VALIDATION_SEED", "TrainConfig", "TrainingInterrupted",
@@ -66,6 +67,9 @@ class TrainConfig:
     residual_base: str = "adaptive"
     residual_scale: tuple[float, float] = (0.2, 0.5)
     obs_history: int = 0  # past steps of each robot's dynamic fields in its observation (the env's)
+    # the sensor noise's generator (the env's noise_method). Sidecars written before it
+    # existed lack it: those runs drew Box-Muller noise, the default until 2026-12-18.
+    noise_method: str = DEFAULT_NOISE_METHOD
     eval_every: int = 100_000  # slot steps
     eval_episodes: int = 8  # formations per evaluation
     checkpoints: int = 4  # evenly spaced over the run; 0: none
@@ -85,6 +89,7 @@ class TrainConfig:
             kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
         if self.obs_history:  # absent at 0, as in every sidecar written before it existed
             kw["obs_history"] = self.obs_history
+        kw["noise_method"] = self.noise_method
         return kw
 
     def validated(self) -> TrainConfig:
@@ -95,7 +100,7 @@ class TrainConfig:
         from formation_env.envs.scenarios import SCENARIOS
 
         for name, known in (("algo", ALGO_DEFAULTS), ("layer", LAYERS), ("scenario", SCENARIOS),
-                            ("residual_base", COMPENSATORS)):
+                            ("residual_base", COMPENSATORS), ("noise_method", NOISE_METHODS)):
             check_choice(name, getattr(self, name), known)
         counts = {name: config_int(getattr(self, name), name, low=low) for name, low in _COUNTS.items()}
         if counts["seed"] >= 2**32:  # SB3 seeds numpy's global generator with it

@@ -61,6 +61,7 @@ from formation_env.cli import (
 )
 from formation_env.errors import ConfigError, FormationEnvError
 from formation_env.files import atomic_path, atomic_write_json, finite_or_none
+from formation_env.sim.constants import NOISE_METHODS
 
 __all__ = ["SB3_ALGOS", "SIDECAR_FORMAT", "VALIDATION_SEED", "TrainConfig", "TrainingInterrupted",
            "algo_class", "check_choice", "main", "train"]
@@ -275,7 +276,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
 
 #: The flags that override --config fields (TrainConfig field names).
 _FLAGS = ("algo", "layer", "timesteps", "num_envs", "seed", "eval_every", "scenario", "residual_base",
-          "residual_scale", "obs_history")
+          "residual_scale", "obs_history", "noise_method")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -311,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--obs-history", type=at_least(0, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
                    metavar="H", help="past steps of each robot's velocity, action and v_d in its observation "
                    + from_config.format(d.obs_history))
+    p.add_argument("--noise-method", choices=NOISE_METHODS, default=argparse.SUPPRESS,
+                   help="the sensor noise's generator (box-muller: the default, and numbers, of the runs "
+                   "before 2026-12-18) " + from_config.format(d.noise_method))
     p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
                    help="JSON object of TrainConfig fields (default: none)")
     p.add_argument("--out", type=Path, default=argparse.SUPPRESS,

@@ -66,6 +66,7 @@ def test_training_a_few_thousand_steps_saves_a_loadable_model(tmp_path):
     meta = json.loads(best.with_suffix(".json").read_text())
     assert meta["command"].startswith("formation-env train") and meta["seed"] == 0
     assert {"torch", "stable_baselines3", "numpy"} <= set(meta["versions"])
+    assert meta["config"]["noise_method"] == "ziggurat"  # the sidecar says which noise it trained on
     method = load_method(str(best))
     out = rollout(method, "paper", num_seeds=1)
     assert np.isfinite(out["IAE_P"]).all()
@@ -132,3 +133,30 @@ def test_rollout_return_is_sb3s_mean_slot_return():
                                        return_episode_rewards=True)
     assert np.mean(runs["return"]) == pytest.approx(np.mean(returns), rel=1e-5)
     assert sorted(runs["length"].tolist() * 3) == sorted(lengths)
+
+
+def test_the_noise_method_is_an_evaluation_setting_for_every_method():
+    """rollout / run_benchmark / --noise-method pick the sensor noise's generator: box-muller
+    gives the rollout of an env made with it (the numbers before the default changed), the
+    default is the ziggurat's, and an unknown name fails before any rollout."""
+    from agents.benchmark import main_evaluate, run_benchmark
+    from agents.runs import TrainConfig
+    from formation_env.cli import UsageError
+    from formation_env.errors import ConfigError
+
+    adaptive = load_method("adaptive")
+    bm = rollout(adaptive, "test_noise", num_seeds=2, noise_method="box-muller")
+    default = rollout(adaptive, "test_noise", num_seeds=2)
+    zig = rollout(adaptive, "test_noise", num_seeds=2, noise_method="ziggurat")
+    np.testing.assert_array_equal(default["IAE_P"], zig["IAE_P"])
+    assert (bm["IAE_P"] != zig["IAE_P"]).all()
+    rows, _ = run_benchmark({"adaptive": "adaptive"}, ("test_noise",), 2, noise_method="box-muller",
+                            record=())
+    assert rows[0]["IAE_P"]["mean"] == pytest.approx(bm["IAE_P"].mean(), rel=1e-12)
+    with pytest.raises(ConfigError, match="noise_method"):
+        run_benchmark({"adaptive": "adaptive"}, ("test_noise",), 2, noise_method="polar")
+    with pytest.raises(UsageError, match="--noise-method"):
+        main_evaluate(["adaptive", "--noise-method", "polar"])
+    with pytest.raises(ConfigError, match="noise_method"):
+        TrainConfig(noise_method="polar").validated()
+    assert TrainConfig().env_kwargs()["noise_method"] == "ziggurat"
