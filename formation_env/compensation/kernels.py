@@ -37,13 +37,14 @@ def saturated(e, j, gains):  # pragma: no cover - compiled
 @inline
 def saturation(v_d, v, gains, sat):  # pragma: no cover - compiled
     """T(v_d - v) of eq. 9 for the R robots of a formation into sat (R, 2):
-    [l_u tanh(k_u / l_u u_err), l_w tanh(k_w / l_w w_err)], gains = [k_u, k_w, l_u, l_w].
-    A pass of its own: the tanh calls are the compensation layer's slowest part, and a
-    loop of nothing else keeps several in flight (the env step runs it over all formations
-    before compensating)."""
+    [l_u tanh(k_u / l_u u_err), l_w tanh(k_w / l_w w_err)], gains = [k_u, k_w, l_u, l_w]
+    (:func:`saturated`'s numbers: the same quotients k / l, taken once per formation, not
+    per robot: the compiler cannot hoist them past the stores into sat)."""
+    l_u, l_w = gains[2], gains[3]
+    r_u, r_w = gains[0] / l_u, gains[1] / l_w
     for i in range(v_d.shape[0]):
-        for j in range(2):
-            sat[i, j] = saturated(v_d[i, j] - v[i, j], j, gains)
+        sat[i, 0] = l_u * _tanh(r_u * (v_d[i, 0] - v[i, 0]))
+        sat[i, 1] = l_w * _tanh(r_w * (v_d[i, 1] - v[i, 1]))
 
 
 @inline
@@ -60,16 +61,23 @@ def regressor(v_d, v_d_dot, v, sat):  # pragma: no cover - compiled
 
 
 @inline
-def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, sat, dt, v_ref):  # pragma: no cover
+def leak_factors(adapt, dt):  # pragma: no cover - compiled
+    """The implicit leakage factors 1 / (1 + Ts gamma Gamma) of eq. 10's update, one per
+    parameter (adapt = [gamma (6), gamma Gamma (6)], dt = Ts [s]): constants of a run,
+    taken once per batch, not per formation."""
+    return (1.0 / (1.0 + dt * adapt[6]), 1.0 / (1.0 + dt * adapt[7]), 1.0 / (1.0 + dt * adapt[8]),
+            1.0 / (1.0 + dt * adapt[9]), 1.0 / (1.0 + dt * adapt[10]), 1.0 / (1.0 + dt * adapt[11]))
+
+
+@inline
+def compensate(kind, theta, bounds, adapt, v_d, v_d_dot, v, sat, dt, v_ref, decay):  # pragma: no cover
     """The compensation layer of one formation into v_ref (R, 2): v_d ("none"), eq. 9 with
     theta^ (R, 6) ("fixed"), or eq. 9 then the normalised, projected update of eq. 10
     ("adaptive", see AdaptiveCompensation; the command uses the estimates before the
-    update). adapt = [gamma (6), leak = gamma Gamma (6)]; bounds (2, R, 6): the projection
-    box (floors included); sat (R, 2): :func:`saturation` of this formation. G's zeros are
-    skipped, not multiplied; the update's divisions are reciprocals taken once."""
-    # the implicit leakage factors 1 / (1 + Ts gamma Gamma)
-    decay = (1.0 / (1.0 + dt * adapt[6]), 1.0 / (1.0 + dt * adapt[7]), 1.0 / (1.0 + dt * adapt[8]),
-             1.0 / (1.0 + dt * adapt[9]), 1.0 / (1.0 + dt * adapt[10]), 1.0 / (1.0 + dt * adapt[11]))
+    update). adapt = [gamma (6), leak = gamma Gamma (6)]; decay = :func:`leak_factors` of
+    adapt and dt; bounds (2, R, 6): the projection box (floors included); sat (R, 2):
+    :func:`saturation` of this formation. G's zeros are skipped, not multiplied; the
+    update's divisions are reciprocals taken once."""
     for i in range(v_d.shape[0]):
         if kind == NONE:
             v_ref[i, 0], v_ref[i, 1] = v_d[i, 0], v_d[i, 1]
@@ -118,6 +126,7 @@ def regressor_batch(v_d, v_d_dot, v, gains, G):  # pragma: no cover - compiled
 @jit
 def compensate_batch(kind, theta, bounds, adapt, v_d, v_d_dot, v, dt, gains, v_ref):  # pragma: no cover
     sat = np.empty(v_d.shape[1:])
+    decay = leak_factors(adapt, dt)
     for n in range(v_d.shape[0]):
         saturation(v_d[n], v[n], gains, sat)
-        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], sat, dt, v_ref[n])
+        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], v[n], sat, dt, v_ref[n], decay)

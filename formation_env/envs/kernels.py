@@ -42,7 +42,7 @@ from numba import types
 from numba.experimental import structref
 
 from formation_env._jit import inline, jit
-from formation_env.compensation.kernels import NONE, compensate, saturation
+from formation_env.compensation.kernels import NONE, compensate, leak_factors, saturation
 from formation_env.control.kernels import control_law, differentiate, formation_error, robot_velocities
 from formation_env.envs.constants import (
     OBS_OWN_ERROR,
@@ -479,10 +479,12 @@ def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover -
         kind, theta, bounds, adapt, gains = comp
         v_d, v_d_dot, vel, v_base, dt = sig.v_d, sig.v_d_dot, sig.velocity, sig.v_ref_base, cfg.dt
         sat = np.empty((3, 2))
+        decay = leak_factors(adapt, dt)
         for n in range(lo, hi):
             if stepping or active[n]:
                 saturation(v_d[n], vel[n], gains, sat)
-                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat, dt, v_base[n])
+                compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat, dt, v_base[n],
+                           decay)
 
 
 @inline
