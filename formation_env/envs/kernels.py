@@ -407,9 +407,10 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
             vel[n, i, 0] = state[3, n, i] + z[5 * i + 3] * std[3]
             vel[n, i, 1] = state[4, n, i] + z[5 * i + 4] * std[4]
             x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
-            if stepping and finite[k] and abs(e_psi) < SMALL_ANGLE:
-                # the integrator's cos, sin turned by the noise (exactly them without noise):
-                # three libm sincos per formation saved
+            if stepping and finite[k] and e_psi == 0.0:  # no heading noise: the integrator's
+                cpsi[k, i], spsi[k, i] = trig[0, n, i], trig[1, n, i]
+            elif stepping and finite[k] and abs(e_psi) < SMALL_ANGLE:
+                # the integrator's cos, sin turned by the noise: three libm sincos saved
                 c_e, s_e = small_angle_cos_sin(e_psi)
                 c, s = trig[0, n, i], trig[1, n, i]
                 cpsi[k, i], spsi[k, i] = c * c_e - s * s_e, s * c_e + c * s_e
