@@ -285,6 +285,31 @@ def test_seeds_that_worked_before_keep_their_numbers(noise_method, expected, sin
     assert float(sum(x.astype(np.float64).sum() for x in o.values())) == single
 
 
+@pytest.mark.parametrize(("noise_method", "expected"), [
+    # float64 state, v_d and measured pose sums after 20 steps, measured on 48c6bc9 (the
+    # Box-Muller default then): noise_method="box-muller" keeps them to the bit
+    ("box-muller", {"velocity": ("0x1.2d0b6acff6ee3p+4", None, "0x1.783bf94810bcbp+3"),
+                    "residual": ("0x1.94ed2e26f06e5p+2", "0x1.eb8300dabb663p+0", "0x1.f566a280952c8p+1")}),
+    ("ziggurat", {"velocity": ("0x1.2d0b6acff6ee3p+4", None, "0x1.7ab520c5c6c28p+3"),
+                  "residual": ("0x1.91756aadcd5bap+2", "0x1.c9d97185b7abcp+0", "0x1.01488afff269dp+2")}),
+])
+def test_float64_fingerprints_of_the_noisy_train_scenario(noise_method, expected):
+    """The float32 fingerprints above cannot see a change of one ulp in float64 (it almost
+    never moves a float32): these sums can, so the state, the control layer's v_d and the
+    measurement under heading noise are pinned to the bit."""
+    for layer, (state, v_d, pose) in expected.items():
+        v = make_vec_env(3, scenario="train", action_layer=layer, noise_method=noise_method)
+        v.seed(123456789)
+        v.reset()
+        for _ in range(20):
+            v.step(np.full((9, 2), 0.3, np.float32))
+        s = v.core.signals
+        assert float(v.core.sim._state.sum()).hex() == state, layer
+        assert float(s["pose"].sum()).hex() == pose, layer
+        if v_d is not None:
+            assert float(s["v_d"].sum()).hex() == v_d, layer
+
+
 def test_the_default_noise_method_is_the_ziggurat():
     assert formation_env.parallel_env(scenario="test_noise").unwrapped.core.sim.noise_method == "ziggurat"
 

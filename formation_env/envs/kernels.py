@@ -409,8 +409,10 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
             x[2 * i], x[2 * i + 1] = pose[n, i, 0], pose[n, i, 1]
             if stepping and finite[k] and e_psi == 0.0:  # no heading noise: the integrator's
                 cpsi[k, i], spsi[k, i] = trig[0, n, i], trig[1, n, i]
-            elif stepping and finite[k] and abs(e_psi) < SMALL_ANGLE:
-                # the integrator's cos, sin turned by the noise: three libm sincos saved
+            elif stepping and finite[k] and noise == NOISE_ZIGGURAT and abs(e_psi) < SMALL_ANGLE:
+                # the integrator's cos, sin turned by the noise: three libm sincos saved (equal
+                # to libm's to ~1e-16, not bit for bit, so Box-Muller keeps libm: its numbers
+                # are the earlier versions', to the bit)
                 c_e, s_e = small_angle_cos_sin(e_psi)
                 c, s = trig[0, n, i], trig[1, n, i]
                 cpsi[k, i], spsi[k, i] = c * c_e - s * s_e, s * c_e + c * s_e
