@@ -195,15 +195,33 @@ def test_a_certified_random_schedule_passes_the_checks_it_skips(kwargs):
     """RandomPlanSpec skips ShapeSchedule's checks only where the ranges guarantee them: the
     same draw, checked, is the same schedule (transition = switch_gap low is not certified:
     the running sum of the gaps may round below it, so those plans keep the checks)."""
+    import dataclasses
+
     spec = P.families.RandomPlanSpec.build(**kwargs)
     assert spec.shape_certified == (kwargs.get("transition", 0.0) < 8.0)
-    seeds = np.arange(500, dtype=np.uint64)
-    plan = spec.draw(seeds, np.full(500, 3, dtype=np.uint64))
-    checked = P.ShapeSchedule(plan.shape.times, plan.shape.shapes, plan.shape.transition)
+    seeds, episodes = np.arange(500, dtype=np.uint64), np.full(500, 3, dtype=np.uint64)
+    plan = spec.draw(seeds, episodes)
+    # the same draw through every check (ShapeSchedule's, SinusoidPath's, FormationPlan's)
+    checked = dataclasses.replace(spec, shape_certified=False, path_certified=False).draw(seeds, episodes)
     for name in ("times", "shapes", "transition"):
-        np.testing.assert_array_equal(getattr(checked, name), getattr(plan.shape, name))
-    again = P.random_plan(seeds, np.full(500, 3, dtype=np.uint64), **kwargs)
-    np.testing.assert_array_equal(again.shape.shapes, plan.shape.shapes)
+        np.testing.assert_array_equal(getattr(checked.shape, name), getattr(plan.shape, name))
+    for name in ("offset", "velocity", "amplitude", "frequency", "phase"):
+        np.testing.assert_array_equal(getattr(checked.path, name), getattr(plan.path, name))
+    np.testing.assert_array_equal(checked.family, plan.family)
+
+
+def test_a_scenarios_random_plan_follows_its_keywords_when_they_are_edited():
+    """The checked keywords are cached per scenario, and re-checked when plan_kwargs changes."""
+    from formation_env.envs.scenarios import SCENARIOS
+
+    sc = SCENARIOS["train"].replace(name="edited", plan_kwargs={"families": ("circle",)})
+    keys, episodes = np.arange(6, dtype=np.uint64), np.zeros(6, dtype=np.uint64)
+    assert set(sc.make_plan(keys, episodes).family) == {"circle"}
+    sc.plan_kwargs["families"] = ("line",)
+    assert set(sc.make_plan(keys, episodes).family) == {"line"}
+    sc.plan_kwargs["speed_range"] = (0.5, 0.1)
+    with pytest.raises(ConfigError, match="speed_range"):
+        sc.make_plan(keys, episodes)
 
 
 def test_an_uncertified_random_schedule_is_still_checked():

@@ -190,10 +190,16 @@ class Scenario:
         out.require_grid(dt)
         return out
 
-    @cached_property
+    @property
     def _random_spec(self) -> RandomPlanSpec:
-        """random_plan's keywords, checked once (at the first plan, as before)."""
-        return RandomPlanSpec.build(**self.plan_kwargs)
+        """random_plan's keywords, checked at the first plan and again only when plan_kwargs
+        changed since (a dict: even a frozen Scenario's can be edited in place)."""
+        key = _snapshot(self.plan_kwargs)
+        cached = self.__dict__.get("_spec_cache")
+        if cached is None or cached[0] != key:
+            cached = (key, RandomPlanSpec.build(**self.plan_kwargs))
+            object.__setattr__(self, "_spec_cache", cached)
+        return cached[1]
 
     @cached_property
     def _single_plan(self) -> FormationPlan:
@@ -206,6 +212,12 @@ class Scenario:
 
     def replace(self, **changes: Any) -> Scenario:
         return dataclasses.replace(self, **changes)
+
+
+def _snapshot(kwargs: Mapping[str, Any]) -> tuple:
+    """Plan keywords as comparable plain values (arrays as nested lists): equal snapshots,
+    equal keywords."""
+    return tuple(sorted((k, np.asarray(v, dtype=object).tolist()) for k, v in kwargs.items()))
 
 
 _NOISE = Randomization(pose_noise=(0.01, 0.01, 0.02), vel_noise=(0.02, 0.04))
