@@ -156,15 +156,17 @@ def csv_text(rows: list[dict]) -> str:
 
 
 def _report(rows: list[dict], methods: Mapping[str, Method], out: Path, json_path: Path | None,
-            figures: Callable[[], list[Path]] | None = None) -> None:
-    """Print the table; write benchmark.md/.csv in ``out`` and the JSON (results, and what
-    each method is) to ``json_path``, each file atomically, all serialised before the first
-    is written; then call ``figures`` (it writes them) and list its files."""
+            figures: Callable[[], list[Path]] | None = None,
+            noise_method: str = DEFAULT_NOISE_METHOD) -> None:
+    """Print the table; write benchmark.md/.csv in ``out`` and the JSON (results, what each
+    method is, and the rollouts' noise_method) to ``json_path``, each file atomically, all
+    serialised before the first is written; then call ``figures`` (it writes them) and list
+    its files."""
     table = markdown(rows)
     texts = {out / "benchmark.md": table + "\n", out / "benchmark.csv": csv_text(rows)}
     if json_path:
         sources = {name: m.source for name, m in methods.items()}
-        texts[json_path] = strict_json({"results": rows, "methods": sources})
+        texts[json_path] = strict_json({"results": rows, "methods": sources, "noise_method": noise_method})
     print(table)
     for path, text in texts.items():
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -247,7 +249,7 @@ def parse_policies(entries: list[str]) -> dict[str, Path]:
 def _add_noise_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-method", choices=NOISE_METHODS, default=DEFAULT_NOISE_METHOD,
                    help="the sensor noise's generator in every rollout (box-muller: the default, and "
-                   "numbers, before 2026-12-18)")
+                   "numbers, up to commit 598ff52)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -287,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
         adaptation = _adaptation(rows, episodes, args.out)
         return files + ([adaptation] if adaptation else [])
 
-    _report(rows, methods, args.out, args.json, None if args.no_figures else figures)
+    _report(rows, methods, args.out, args.json, None if args.no_figures else figures, args.noise_method)
     return 0
 
 
@@ -339,5 +341,6 @@ def main_evaluate(argv: list[str] | None = None) -> int:
     rows, episodes = run_benchmark(methods, scenarios, args.seeds, args.seed0,
                                    record=scenarios if args.plot else (), noise_method=args.noise_method)
     _report(rows, methods, args.out, args.json,
-            (lambda: episode_figures(episodes, args.out, args.seed0)) if args.plot else None)
+            (lambda: episode_figures(episodes, args.out, args.seed0)) if args.plot else None,
+            args.noise_method)
     return 0

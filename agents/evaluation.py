@@ -349,7 +349,7 @@ def rollout(method: Method, scenario: str, num_seeds: int = 20, seed0: int = TES
     an evaluation setting, not the policy's, so every method of a comparison gets the same.
     """
     noise = {} if noise_method is None else {"noise_method": noise_method}
-    venv = make_vec_env(num_seeds, scenario=scenario, **method.env_kwargs, **noise)
+    venv = make_vec_env(num_seeds, scenario=scenario, **{**method.env_kwargs, **noise})
     venv.seed(seed0)
     obs = venv.reset()
     n = num_seeds

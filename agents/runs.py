@@ -68,7 +68,7 @@ class TrainConfig:
     residual_scale: tuple[float, float] = (0.2, 0.5)
     obs_history: int = 0  # past steps of each robot's dynamic fields in its observation (the env's)
     # the sensor noise's generator (the env's noise_method). Sidecars written before it
-    # existed lack it: those runs drew Box-Muller noise, the default until 2026-12-18.
+    # existed (versions.git_commit before 155c2e5) lack it: those runs drew Box-Muller noise.
     noise_method: str = DEFAULT_NOISE_METHOD
     eval_every: int = 100_000  # slot steps
     eval_episodes: int = 8  # formations per evaluation

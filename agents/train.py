@@ -314,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
                    + from_config.format(d.obs_history))
     p.add_argument("--noise-method", choices=NOISE_METHODS, default=argparse.SUPPRESS,
                    help="the sensor noise's generator (box-muller: the default, and numbers, of the runs "
-                   "before 2026-12-18) " + from_config.format(d.noise_method))
+                   "up to commit 598ff52) " + from_config.format(d.noise_method))
     p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
                    help="JSON object of TrainConfig fields (default: none)")
     p.add_argument("--out", type=Path, default=argparse.SUPPRESS,
