@@ -226,3 +226,31 @@ def test_editing_any_kernel_source_moves_the_cache(tmp_path, monkeypatch):
     assert _jit.cache_dir_for() != first
     copies[-1].write_bytes(original)
     assert _jit.cache_dir_for() == first
+
+
+#: kernels only other kernels call: inlined into their callers' cached code, so a warm cache
+#: never compiles them on their own (a cold one does)
+_CALLED_FROM_KERNELS_ONLY = {"formation_env.robot.kernels.rk4_range",
+                             "formation_env.sim.kernels._ziggurat_lane"}
+
+
+def test_warmup_leaves_no_kernel_to_compile_later():
+    """`formation-env warmup` (the session fixture ran it) compiled every kernel the numpy
+    APIs call: none compiles, with its one-line notice, in a user's first call."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    cold = []
+    for path in sorted((ROOT / "formation_env").glob("*/kernels.py")):
+        name = f"formation_env.{path.parent.name}.kernels"
+        for attr, obj in vars(importlib.import_module(name)).items():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == name \
+                    and obj.targetoptions.get("inline") != "always" and not obj.signatures:
+                cold.append(f"{name}.{attr}")
+    assert set(cold) <= _CALLED_FROM_KERNELS_ONLY, sorted(set(cold) - _CALLED_FROM_KERNELS_ONLY)
+    for qualified in _CALLED_FROM_KERNELS_ONLY:  # and those really are called only from kernels
+        attr = qualified.rpartition(".")[2]
+        callers = [p for p in (ROOT / "formation_env").rglob("*.py")
+                   if p.name != "kernels.py" and attr in p.read_text(encoding="utf-8")]
+        assert not callers, f"{qualified} is called from {callers}: warmup must compile it"

@@ -17,12 +17,15 @@ __all__ = ["warmup"]
 def warmup() -> float:
     """Run every compiled path once: each action layer's env step and reset (the residual
     one runs the adaptive compensator), random and fixed plans, noise, partial resets, and
-    the geometry, planning and simulator numpy APIs (formation_env's kernels; the
+    the geometry, planning, simulator and obstacle numpy APIs (formation_env's kernels; the
     baselines' own are compiled by ``reproduce``). Returns the seconds it took (~0.5 s when cached)."""
     from formation_env import geometry
+    from formation_env.compensation.compensators import CompensatorGains, regressor
     from formation_env.envs.core import ACTION_LAYERS, FormationCore
     from formation_env.envs.scenarios import Scenario
+    from formation_env.obstacles import Obstacles
     from formation_env.planning import make_plan, waypoint_trajectory
+    from formation_env.sim import rng
     from formation_env.sim.simulator import BatchSimulator
 
     start = time.perf_counter()
@@ -34,7 +37,9 @@ def warmup() -> float:
             core.reset(seed=0)
             core.step(np.zeros((2, 3, 2)))
             core.reset(indices=[1])
-    q = make_plan("paper")(0.0)[0]  # the numpy APIs have batch kernels of their own
+    plan = make_plan("paper")  # the numpy APIs have batch kernels of their own
+    q = plan(0.0)[0]
+    plan.path.evaluate(0.0)
     x = geometry.inverse(q)
     geometry.forward(x)
     geometry.jacobian(x)
@@ -42,4 +47,14 @@ def warmup() -> float:
     sim = BatchSimulator(1)
     sim.reset(np.column_stack([x.reshape(3, 2), np.zeros(3)]))
     sim.step(np.zeros((1, 3, 2)))
+    gains = CompensatorGains()
+    gains.saturated_error(np.zeros((1, 3, 2)))
+    regressor(np.zeros((1, 3, 2)), np.zeros((1, 3, 2)), np.zeros((1, 3, 2)), gains)
+    counters = np.zeros(1, np.uint64)
+    rng.normal(counters, counters, 0, 0, 2)
+    rng.ziggurat_normal(counters, counters, 0, 0, 2)
+    obstacles = Obstacles(circles=[[1.0, 0.0, 0.5]], segments=[[0.0, 1.0, 1.0, 1.0]])
+    obstacles.nearest(np.zeros(2))
+    obstacles.lidar(np.zeros(3), 4, 5.0)
+    obstacles.nearest_k(np.zeros(3), 2)
     return time.perf_counter() - start
