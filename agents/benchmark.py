@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import os
 import re
 from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
@@ -248,8 +249,20 @@ def parse_policies(entries: list[str]) -> dict[str, Path]:
 
 def _add_noise_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-method", choices=NOISE_METHODS, default=DEFAULT_NOISE_METHOD,
-                   help="the sensor noise's generator in every rollout (box-muller: the default, and "
-                   "numbers, up to commit 598ff52)")
+                   help="the sensor noise's generator in every rollout (box-muller: the default until "
+                   "commit 598ff52, to reproduce earlier runs' numbers)")
+
+
+def _one_torch_thread() -> None:
+    """Run torch's ops on one thread, as ``train`` does (``torch_threads`` 1): the policies
+    are small MLPs over ~100 rows per call, and a second intra-op thread only contends with
+    the env (``benchmark`` took 5.5 min with torch's default and 33 s with one thread on
+    this 2-core machine with another job on it; the same numbers). A user's own
+    OMP_NUM_THREADS is kept."""
+    if "OMP_NUM_THREADS" not in os.environ:
+        import torch
+
+        torch.set_num_threads(1)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -269,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="3 seeds, 2 scenarios, unless --seeds / --scenario say (a smoke test)")
     _add_policy_flags(p, "a --policy zip")
     args = p.parse_args(argv)
+    _one_torch_thread()
     policies = parse_policies(getattr(args, "policy", []))
     _check_outputs(args, [*policies.values(), *LEARNED.values()])
     given = _policy_spec(args)
@@ -332,6 +346,7 @@ def main_evaluate(argv: list[str] | None = None) -> int:
     _add_outputs(p, "out/evaluate")
     _add_policy_flags(p, "a POLICY zip")
     args = p.parse_args(argv)
+    _one_torch_thread()
     _check_outputs(args, () if args.policy in BASELINES else [Path(args.policy)])
     scenarios = tuple(dict.fromkeys(getattr(args, "scenario", SCENARIOS)))
     name = Path(args.policy).stem

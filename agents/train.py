@@ -313,8 +313,8 @@ def main(argv: list[str] | None = None) -> int:
                    metavar="H", help="past steps of each robot's velocity, action and v_d in its observation "
                    + from_config.format(d.obs_history))
     p.add_argument("--noise-method", choices=NOISE_METHODS, default=argparse.SUPPRESS,
-                   help="the sensor noise's generator (box-muller: the default, and numbers, of the runs "
-                   "up to commit 598ff52) " + from_config.format(d.noise_method))
+                   help="the sensor noise's generator (box-muller: the default until commit 598ff52, to "
+                   "reproduce earlier runs' numbers) " + from_config.format(d.noise_method))
     p.add_argument("--config", type=Path, default=argparse.SUPPRESS,
                    help="JSON object of TrainConfig fields (default: none)")
     p.add_argument("--out", type=Path, default=argparse.SUPPRESS,

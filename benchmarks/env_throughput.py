@@ -122,8 +122,11 @@ def main(argv: list[str] | None = None) -> dict:
     if not args.no_peers:
         import peers
 
-        mpe = peers.mpe2_simple_spread_steps_per_sec(args.seconds)
-        vmas = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1)
+        try:
+            mpe = peers.mpe2_simple_spread_steps_per_sec(args.seconds)
+            vmas = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1)
+        except ImportError as exc:  # the bench extras are optional: one line, not a traceback
+            raise SystemExit(f"env_throughput.py: {exc}; or run with --no-peers") from None
         print(f"peers (this run): mpe2 simple_spread_v3 N=1 {mpe:,.0f} steps/s, VMAS navigation "
               f"N={args.num_envs} 1 thread {vmas:,.0f} env-steps/s")
     result: dict = {"mpe2": mpe, "vmas": vmas, "num_envs": args.num_envs,

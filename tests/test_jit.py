@@ -254,3 +254,42 @@ def test_warmup_leaves_no_kernel_to_compile_later():
         callers = [p for p in (ROOT / "formation_env").rglob("*.py")
                    if p.name != "kernels.py" and attr in p.read_text(encoding="utf-8")]
         assert not callers, f"{qualified} is called from {callers}: warmup must compile it"
+
+
+_AFTER_WARMUP = """
+import importlib, json, pathlib
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from formation_env.envs.core import ACTION_LAYERS, FormationCore
+from formation_env.envs.scenarios import SCENARIOS
+from formation_env.envs.warmup import warmup
+
+def signatures():
+    out = {}
+    for path in sorted(pathlib.Path("formation_env").glob("*/kernels.py")):
+        mod = importlib.import_module(f"formation_env.{path.parent.name}.kernels")
+        out.update({f"{mod.__name__}.{a}": len(o.signatures) for a, o in vars(mod).items()
+                    if isinstance(o, CPUDispatcher)})
+    return out
+
+warmup()
+before = signatures()
+for scenario in SCENARIOS:
+    for layer in ACTION_LAYERS:
+        core = FormationCore(2, scenario=scenario, action_layer=layer)
+        core.reset(seed=0)
+        core.step(np.zeros((2, 3, 2)))
+        core.reset(indices=[1])
+print(json.dumps({k: [before.get(k), v] for k, v in signatures().items() if before.get(k) != v}))
+"""
+
+
+def test_no_scenario_or_layer_compiles_after_warmup():
+    """Every scenario's resets (full, partial) and step at every layer run code warmup
+    compiled (the robot sets of test_robots once needed another episode start). In a fresh
+    process: a signature is counted when it is compiled or loaded from the cache, so the
+    count after warmup() rises only for code warmup did not reach, whatever the cache holds."""
+    proc = subprocess.run([sys.executable, "-c", _AFTER_WARMUP], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == {}

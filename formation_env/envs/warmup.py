@@ -37,6 +37,9 @@ def warmup() -> float:
             core.reset(seed=0)
             core.step(np.zeros((2, 3, 2)))
             core.reset(indices=[1])
+    robots = FormationCore(2, scenario="test_robots")  # robot sets: their own episode starts
+    robots.reset(seed=0)
+    robots.reset(indices=[1])
     plan = make_plan("paper")  # the numpy APIs have batch kernels of their own
     q = plan(0.0)[0]
     plan.path.evaluate(0.0)
