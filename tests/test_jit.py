@@ -234,20 +234,26 @@ _CALLED_FROM_KERNELS_ONLY = {"formation_env.robot.kernels.rk4_range",
                              "formation_env.sim.kernels._ziggurat_lane"}
 
 
-def test_warmup_leaves_no_kernel_to_compile_later():
-    """`formation-env warmup` (the session fixture ran it) compiled every kernel the numpy
-    APIs call: none compiles, with its one-line notice, in a user's first call."""
+def kernel_dispatchers() -> dict:
+    """Every numba dispatcher defined in a formation_env/*/kernels.py, by qualified name
+    (also imported by _AFTER_WARMUP's fresh process)."""
     import importlib
 
     from numba.core.registry import CPUDispatcher
 
-    cold = []
+    out = {}
     for path in sorted((ROOT / "formation_env").glob("*/kernels.py")):
         name = f"formation_env.{path.parent.name}.kernels"
-        for attr, obj in vars(importlib.import_module(name)).items():
-            if isinstance(obj, CPUDispatcher) and obj.__module__ == name \
-                    and obj.targetoptions.get("inline") != "always" and not obj.signatures:
-                cold.append(f"{name}.{attr}")
+        out.update({f"{name}.{attr}": obj for attr, obj in vars(importlib.import_module(name)).items()
+                    if isinstance(obj, CPUDispatcher) and obj.__module__ == name})
+    return out
+
+
+def test_warmup_leaves_no_kernel_to_compile_later():
+    """`formation-env warmup` (the session fixture ran it) compiled every kernel the numpy
+    APIs call: none compiles, with its one-line notice, in a user's first call."""
+    cold = [name for name, d in kernel_dispatchers().items()
+            if d.targetoptions.get("inline") != "always" and not d.signatures]
     assert set(cold) <= _CALLED_FROM_KERNELS_ONLY, sorted(set(cold) - _CALLED_FROM_KERNELS_ONLY)
     for qualified in _CALLED_FROM_KERNELS_ONLY:  # and those really are called only from kernels
         attr = qualified.rpartition(".")[2]
@@ -257,20 +263,16 @@ def test_warmup_leaves_no_kernel_to_compile_later():
 
 
 _AFTER_WARMUP = """
-import importlib, json, pathlib
+import json, sys
 import numpy as np
-from numba.core.registry import CPUDispatcher
+sys.path.insert(0, "tests")
+from test_jit import kernel_dispatchers
 from formation_env.envs.core import ACTION_LAYERS, FormationCore
 from formation_env.envs.scenarios import SCENARIOS
 from formation_env.envs.warmup import warmup
 
 def signatures():
-    out = {}
-    for path in sorted(pathlib.Path("formation_env").glob("*/kernels.py")):
-        mod = importlib.import_module(f"formation_env.{path.parent.name}.kernels")
-        out.update({f"{mod.__name__}.{a}": len(o.signatures) for a, o in vars(mod).items()
-                    if isinstance(o, CPUDispatcher)})
-    return out
+    return {name: len(d.signatures) for name, d in kernel_dispatchers().items()}
 
 warmup()
 before = signatures()
