@@ -62,8 +62,14 @@ from formation_env.cli import (
 from formation_env.envs.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.envs.scenarios import get_scenario
 from formation_env.files import atomic_write_text, strict_json
+from formation_env.obstacles.scenes import SCENES as _SCENES
+from formation_env.online import ONLINE_PLANNERS
 from formation_env.sim.constants import DEFAULT_NOISE_METHOD, NOISE_METHODS
 from formation_env.validation import config_int
+
+#: the obstacle suite's scenarios (agents.obstacle_suite.SUITE; named here so the CLI
+#: needs no import of the suite's rollout code to parse)
+OBSTACLE_SUITE = tuple(_SCENES)
 
 __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies", "run_benchmark", "summarise"]
 
@@ -73,6 +79,7 @@ LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
            "learned_replace_history": POLICY_DIR / "ppo_compensation_history.zip",
            "learned_residual_history": POLICY_DIR / "ppo_residual_history.zip"}
 SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories", "test_robots")
+SUITES = ("compensation", "obstacles")
 #: the scenarios whose first episode (formation 0, the first test seed) is recorded
 RECORDED = ("paper", "test_robots")
 TABLE_METRICS = ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S")
@@ -270,9 +277,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy", action="append", metavar="NAME=PATH", default=argparse.SUPPRESS,
                    help="repeatable: also benchmark the policy PATH (SB3 zip, or train --backend rllib's "
                    ".pt or checkpoint) as method NAME (default: none)")
+    p.add_argument("--suite", choices=SUITES, default="compensation",
+                   help="compensation: learned vs analytical compensation on the held-out scenarios "
+                   "(default); obstacles: the on-line planners (and --policy agents) on the obstacle "
+                   "scenarios (agents/obstacle_suite.py)")
     p.add_argument("--no-shipped", action="store_true", help="leave out the shipped learned policies")
-    p.add_argument("--scenario", action="append", choices=SCENARIOS, default=argparse.SUPPRESS,
-                   help="repeatable: run only these (default: all; the first 2 with --quick)")
+    p.add_argument("--scenario", action="append", choices=(*SCENARIOS, *OBSTACLE_SUITE),
+                   default=argparse.SUPPRESS,
+                   help="repeatable: run only these (default: the suite's all; the first 2 with --quick)")
     p.add_argument("--seeds", type=at_least(1, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
                    help="test seeds per scenario (default: 20; 3 with --quick)")
     _add_outputs(p, "out/benchmark")
@@ -283,6 +295,12 @@ def main(argv: list[str] | None = None) -> int:
     _add_policy_flags(p, "a --policy zip")
     args = p.parse_args(argv)
     _one_torch_thread()
+    if args.suite == "obstacles":
+        return _main_obstacles(args)
+    wrong = [s for s in getattr(args, "scenario", ()) if s not in SCENARIOS]
+    if wrong:
+        raise UsageError(f"--scenario {wrong[0]}: an obstacle scenario; run it with --suite obstacles "
+                         f"(the compensation suite has {', '.join(SCENARIOS)})")
     policies = parse_policies(getattr(args, "policy", []))
     _check_outputs(args, [*policies.values(), *LEARNED.values()])
     given = _policy_spec(args)
@@ -304,6 +322,42 @@ def main(argv: list[str] | None = None) -> int:
         return files + ([adaptation] if adaptation else [])
 
     _report(rows, methods, args.out, args.json, None if args.no_figures else figures, args.noise_method)
+    return 0
+
+
+def _main_obstacles(args: argparse.Namespace) -> int:
+    """``benchmark --suite obstacles``: the three on-line planners and any --policy, on the
+    obstacle scenarios; writes benchmark_obstacles.md (and --json)."""
+    from agents.obstacle_suite import planner_method, run_obstacle_suite, suite_markdown
+
+    wrong = [s for s in getattr(args, "scenario", ()) if s not in OBSTACLE_SUITE]
+    if wrong:
+        raise UsageError(f"--scenario {wrong[0]}: not an obstacle scenario; --suite obstacles runs "
+                         f"{', '.join(OBSTACLE_SUITE)}")
+    if args.no_shipped or args.no_figures or args.noise_method != DEFAULT_NOISE_METHOD:
+        raise UsageError("--no-shipped, --no-figures and --noise-method are for --suite compensation (the "
+                         "obstacle suite ships no learned policy, draws no figure and has no sensor noise)")
+    policies = parse_policies(getattr(args, "policy", []))
+    check_output_dir(args.out, "--out")
+    if args.json:
+        check_output_file(args.json, "--json")
+    given = _policy_spec(args)
+    methods = {p: planner_method(p) for p in ONLINE_PLANNERS}
+    methods.update({name: load_method(str(path), name, given) for name, path in policies.items()})
+    default = OBSTACLE_SUITE[:2] if args.quick else OBSTACLE_SUITE
+    scenarios = tuple(dict.fromkeys(getattr(args, "scenario", default)))
+    rows = run_obstacle_suite(methods, scenarios, getattr(args, "seeds", 3 if args.quick else 20))
+    table = suite_markdown(rows)
+    texts = {args.out / "benchmark_obstacles.md": table + "\n"}
+    if args.json:
+        texts[args.json] = strict_json({"suite": "obstacles", "results": rows,
+                                        "methods": {name: m.source for name, m in methods.items()}})
+    print(table)
+    for path, text in texts.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, text)
+    if args.json:
+        print("json:", args.json)
     return 0
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ["mean_ci95", "t_critical_975", "worst_fraction_mean"]
+__all__ = ["mean_ci95", "t_critical_975", "wilson_ci95", "worst_fraction_mean"]
 
 # Two-sided 95 % critical values of Student's t for df = 1..30 (standard tables).
 _T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
@@ -40,3 +40,17 @@ def worst_fraction_mean(values: np.ndarray, fraction: float = 0.1) -> float:
     x = np.sort(np.asarray(values, dtype=np.float64).ravel())
     k = max(1, int(math.ceil(fraction * x.size)))
     return float(x[-k:].mean())
+
+
+def wilson_ci95(successes: int, trials: int) -> tuple[float, float]:
+    """(low, high) of the Wilson score 95 % interval of a proportion (Wilson 1927): unlike
+    p +- 1.96 sqrt(p (1 - p) / n) it stays inside [0, 1] and is not empty at p = 0 or 1,
+    which is where a success rate over 20 seeds often is."""
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"need 0 <= successes <= trials, trials >= 1; got {successes} of {trials}")
+    z = 1.959964
+    p = successes / trials
+    denom = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)

@@ -545,3 +545,39 @@ def test_import_does_not_import_matplotlib():
     """)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"
+
+
+def test_obstacles_are_drawn_where_they_are_and_dropped_at_the_next_reset():
+    from formation_env.envs.render import OBSTACLE_COLOUR, REFERENCE_COLOUR
+    from formation_env.obstacles import Obstacles
+
+    width = height = 480
+    view = 4.0
+    camera = POSE[:, :2].mean(axis=0)
+    r = FormationRenderer(width, height, follow_width=2 * view, show_legend=False)
+    circle = (camera[0] + 2.0, camera[1] + 2.0, 0.5)  # clear of the robots and the triangle
+    wall_ends = [camera[0] - 3.0, camera[1] + 3.0, camera[0] - 1.0, camera[1] + 3.0]
+    r.reset(obstacles=Obstacles([circle], [wall_ends]))
+    frame = r.draw(POSE, DESIRED, 0.0, reference=camera + 1.0)
+    row, col = to_pixel(circle[:2], camera, width, height, view)
+    assert colour_mask(frame[row - 2:row + 3, col - 2:col + 3], OBSTACLE_COLOUR, tol=25).all()
+    wall = to_pixel((camera[0] - 2.0, camera[1] + 3.0), camera, width, height, view)
+    assert colour_pixels(frame[wall[0] - 2:wall[0] + 3, wall[1] - 2:wall[1] + 3], OBSTACLE_COLOUR, tol=25) > 0
+    r.draw(POSE, DESIRED, 0.1, reference=camera + 1.5)
+    assert colour_pixels(r.draw(POSE, DESIRED, 0.2, reference=camera + 2.0), REFERENCE_COLOUR) > 0
+    r.reset()
+    assert colour_pixels(r.draw(POSE, DESIRED, 0.0), OBSTACLE_COLOUR, tol=25) == 0
+    with pytest.raises(InputError, match="obstacles must be an Obstacles"):
+        r.reset(obstacles=[circle])
+
+
+def test_env_draws_its_scene_obstacles():
+    from formation_env.envs.render import OBSTACLE_COLOUR
+
+    env = formation_env.parallel_env(scenario="gap", action_layer="residual", online_planner="reactive",
+                                     render_mode="rgb_array")
+    env.set_render_options(view="path")
+    env.reset(seed=1)
+    assert colour_pixels(env.render(), OBSTACLE_COLOUR, tol=25) > 100
+    env.reset(seed=1, options={"scenario": "paper"})
+    assert colour_pixels(env.render(), OBSTACLE_COLOUR, tol=25) == 0

@@ -314,7 +314,7 @@ def test_the_records_refuse_an_array_the_step_would_not_write_in_place():
     for bad in (reward.astype(np.float32), reward[:, ::2], _frozen(reward)):
         with pytest.raises(TypeError, match="Outputs.reward"):
             k.StepRecords(rec.config, rec.robots, rec.plans, rec.control, rec.compensation, rec.signals,
-                          rec.outputs._replace(reward=bad))
+                          rec.outputs._replace(reward=bad), rec.world)
     assert len(k.env_step.signatures) == 1  # one compiled step for every layer and N
 
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from formation_env import geometry
 from formation_env.errors import ConfigError, FormationEnvError, ResetNeeded
+from formation_env.online.constants import NO_PLANNER
 
 RENDER_MODES = ["human", "rgb_array"]
 
@@ -110,11 +111,14 @@ class RenderMixin:
             raise ResetNeeded("render() before reset(); call reset() first")
         if self._renderer is None:
             self._renderer = self._make_renderer(self._render_opts)
+        core = self.core
         if self._render_stale:
-            self._renderer.reset(*self._episode_path())
+            obstacles = core.obstacles[0] if core.has_obstacles else None
+            self._renderer.reset(*self._episode_path(), obstacles=obstacles)
             self._render_stale = False
+        changed = core.online.code != NO_PLANNER  # the references' centroid off the plan: trailed
         frame = self._renderer.draw(s["pose"][0], geometry.inverse(s["q_des"][0], check=False),
-                                    float(s["t"][0]))
+                                    float(s["t"][0]), s["q_des"][0, :2] if changed else None)
         if self.render_mode == "rgb_array":
             return frame
         self._renderer.show(frame)

@@ -38,6 +38,9 @@ from formation_env.envs.action_layers import ACTION_LAYERS
 from formation_env.envs.constants import OBS_CLIP, OBS_Q_DES_DOT_SCALE, OBS_Q_ERR_SCALE
 from formation_env.envs.scenarios import Scenario, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
+from formation_env.obstacles.constants import COLUMN_SHAPE
+from formation_env.online import ONLINE_PLANNERS, ReactivePlanner
+from formation_env.online.constants import NO_PLANNER, STATE_SIZE
 from formation_env.planning import FormationPlan, PlanTable
 from formation_env.robot.params import RobotParams, preset_theta
 from formation_env.sim.constants import DEFAULT_NOISE_METHOD
@@ -194,8 +197,13 @@ class FormationCore:
         noise_method: str = DEFAULT_NOISE_METHOD,
         num_threads: int = 1,
         obs_history: int = 0,
+        online_planner: str = "none",
+        reactive_planner: ReactivePlanner | Mapping[str, Any] | None = None,
     ) -> None:
         self.layer = ACTION_LAYERS.resolve(action_layer)  # a ConfigError naming the known ones
+        self.online = ONLINE_PLANNERS.resolve(online_planner)
+        self.online_planner = online_planner
+        self.reactive_planner = coerce_reactive(reactive_planner)
         if not isinstance(residual_base, Compensator):
             COMPENSATORS.resolve(residual_base, "residual_base")  # a ConfigError naming the known ones
         estimate_error = config_real(estimate_error, "estimate_error")
@@ -244,6 +252,10 @@ class FormationCore:
         self._plans: PlanTable | None = None
         from formation_env.envs import kernels as k  # numba: not at import formation_env
 
+        # the obstacles and the on-line planner's state (World): zero-size until a scenario
+        # with an obstacle scene is reset, then (N, C, 3) circles and (N, S, 4) walls, grown
+        # as a reset needs more rows
+        self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
         n = self.n
         # the records the step kernel reads and writes (formation_env.envs.kernels): the
         # signals and outputs are written in place, the observation is a new array each step
@@ -400,7 +412,14 @@ class FormationCore:
             keys, episodes = self.sim._ep.seed[idx], self.sim._ep.episode[idx] + np.uint64(1)
         # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
         # seed, each formation its own next episode. The plan is drawn from the same keys.
-        new_plan = (scenario or self._scenario).make_plan(keys, episodes, dt=self.dt)  # on our grid
+        scen = scenario or self._scenario
+        scene = scen.make_scene(keys, episodes, dt=self.dt)  # None: no obstacles
+        if scene is None:
+            new_plan = scen.make_plan(keys, episodes, dt=self.dt)  # on our grid
+        else:
+            new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
+            if self.online.uses_schedule:
+                new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
         if scenario is not None:
             self.set_scenario(scenario)
         if indices is None:
@@ -416,6 +435,7 @@ class FormationCore:
         else:
             self.sim.reset(pose0, seed=keys, indices=idx)
         self._signals.prev_action[idx] = 0.0
+        self._reset_world(idx, scene, indices is None)
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
         for name in _RUNNING_INDEXES:
@@ -437,6 +457,44 @@ class FormationCore:
                 self._obs[idx] = self._compose(idx)
         else:
             self._obs = self._frame
+
+    def _reset_world(self, idx: np.ndarray, scene: Any, full: bool) -> None:
+        """The World rows idx for a new episode: the scene's obstacles (none: zero rows),
+        the planner's state and the obstacle outputs zeroed. A full reset without a scene
+        drops the arrays (zero-size: the step does no obstacle work)."""
+        world = self._world
+        if scene is None and (full or world.counts.shape[0] == 0):
+            if world.counts.shape[0] != 0:
+                self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
+            return
+        obstacles = [] if scene is None else scene.obstacles
+        circles = max([o.circles.shape[0] for o in obstacles] + [world.circles.shape[1]])
+        walls = max([o.segments.shape[0] for o in obstacles] + [world.segments.shape[1]])
+        n = self.n
+        if world.counts.shape[0] == 0 or full or circles > world.circles.shape[1] \
+                or walls > world.segments.shape[1]:
+            old = world
+            world = world_record(self.reactive_planner, self.online.code, n, circles, walls)
+            if old.counts.shape[0] != 0 and not full:  # keep the other formations' rows
+                world.circles[:, :old.circles.shape[1]] = old.circles
+                world.segments[:, :old.segments.shape[1]] = old.segments
+                for name in ("counts", "base_shape", "state", "clearance", "hit", *_WORLD_INDEXES):
+                    getattr(world, name)[:] = getattr(old, name)
+            self._world = world
+        world.counts[idx] = 0
+        world.base_shape[idx] = np.nan
+        if scene is not None:
+            for i, obs in zip(idx, obstacles, strict=True):
+                world.circles[i, :obs.circles.shape[0]] = obs.circles
+                world.segments[i, :obs.segments.shape[0]] = obs.segments
+                world.counts[i] = (obs.circles.shape[0], obs.segments.shape[0])
+            world.base_shape[idx] = scene.plan.shape.shapes[:, 0]
+        world.state[idx] = 0.0
+        world.clearance[idx] = np.inf
+        world.hit[idx] = False
+        world.min_clearance[idx] = np.inf
+        for name in _WORLD_INDEXES[1:]:
+            getattr(world, name)[idx] = 0.0
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -493,7 +551,7 @@ class FormationCore:
         sim, ep = self.sim, self.sim._ep
         # every array a record holds, by identity: a replaced one (not only those we know
         # to be replaced today) rebuilds the records rather than leave the step a stale one
-        sources = (self._config, self._plans.arrays, sim._coef,
+        sources = (self._config, self._world, self._plans.arrays, sim._coef,
                    None if c is None else c.differentiator.previous,
                    c.compensator.kernel_args() if self.layer.has_base else None,
                    sim._state, sim._trig, sim._ref_max, sim._a, sim._limits, ep.step, ep.delta, ep.seed,
@@ -501,7 +559,7 @@ class FormationCore:
         if self._records is not None and len(sources) == len(self._sources) \
                 and all(a is b for a, b in zip(sources, self._sources, strict=True)):
             return
-        config, plans, coef, prev_v_d, comp = sources[:5]
+        config, world, plans, coef, prev_v_d, comp = sources[:6]
         # a and ref_max are constants (never written); at N = 1 the simulator's are read-only
         # broadcasts, another numba type: the kernel gets writeable copies (one compiled step)
         robots = k.Robots(sim._state, sim._trig, ep.step, _writeable(sim._ref_max), ep.delta, coef,
@@ -512,7 +570,7 @@ class FormationCore:
             np.array(c.differentiator.clip, dtype=np.float64), prev_v_d)
         compensation = k.no_compensation() if comp is None else k.Compensation(*comp)
         self._records = k.StepRecords(config, robots, k.Plans(*plans), control, compensation, self._signals,
-                                      self._outputs)
+                                      self._outputs, world)
         self._sources = sources
 
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray) -> None:
@@ -614,10 +672,54 @@ class FormationCore:
         sel = slice(None) if indices is None else np.asarray(indices)
         out = self._outputs
         duration = np.maximum(self.sim._ep.step[sel] * self.dt, self.dt)
-        return {"IAE_P": out.iae_p[sel].copy(), "IAE_S": out.iae_s[sel].copy(),
-                "ITAE_P": out.itae_p[sel].copy(), "ITAE_S": out.itae_s[sel].copy(),
-                "RMSE_P": np.sqrt(out.sse_p[sel] / duration), "RMSE_S": np.sqrt(out.sse_s[sel] / duration),
-                "effort": out.effort[sel].copy()}
+        metrics = {"IAE_P": out.iae_p[sel].copy(), "IAE_S": out.iae_s[sel].copy(),
+                   "ITAE_P": out.itae_p[sel].copy(), "ITAE_S": out.itae_s[sel].copy(),
+                   "RMSE_P": np.sqrt(out.sse_p[sel] / duration), "RMSE_S": np.sqrt(out.sse_s[sel] / duration),
+                   "effort": out.effort[sel].copy()}
+        if self.has_obstacles:
+            metrics.update(self.obstacle_metrics(indices))
+        return metrics
+
+    @property
+    def has_obstacles(self) -> bool:
+        """True while the formations' episodes come from a scenario with obstacles (the
+        World arrays exist: constraint infos and obstacle metrics are reported)."""
+        return self._world.counts.shape[0] != 0
+
+    def obstacle_metrics(self, indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The obstacle indexes of the current episodes, (N,) or (len(indices),):
+        obstacle_collision (a robot touched one: the episode ended), min_clearance [m] (the
+        closest any robot's footprint came; inf: no obstacle), region_time [s] (the plan's
+        centroid within ReactivePlanner.region of an obstacle), IAE_P_region / IAE_S_region
+        (the IAE inside it; IAE - these: outside), deviation_P (sum Ts |o| [m s], the
+        references' centroid off the plan) and deviation_S (sum Ts ||S_ref - S_plan||)."""
+        sel = slice(None) if indices is None else np.asarray(indices)
+        w = self._world
+        return {"obstacle_collision": w.hit[sel].astype(float), "min_clearance": w.min_clearance[sel].copy(),
+                "region_time": w.region_time[sel].copy(), "IAE_P_region": w.iae_p_region[sel].copy(),
+                "IAE_S_region": w.iae_s_region[sel].copy(), "deviation_P": w.deviation_p[sel].copy(),
+                "deviation_S": w.deviation_s[sel].copy()}
+
+    def constraints(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """safe-control-gym's per-step constraint information, or None without obstacles:
+        (values (N, 3): each robot's radius minus its distance to the nearest obstacle [m],
+        <= 0 satisfied; violation (N,) bool: some value > 0). Views until the next step."""
+        if not self.has_obstacles:
+            return None
+        w = self._world
+        return -w.clearance, w.hit
+
+    @property
+    def obstacles(self) -> list:
+        """The obstacles of each formation's current episode (a list of
+        :class:`formation_env.obstacles.Obstacles`, empty ones without a scene)."""
+        from formation_env.obstacles import Obstacles
+
+        w = self._world
+        if not self.has_obstacles:
+            return [Obstacles() for _ in range(self.n)]
+        return [Obstacles(w.circles[n, :w.counts[n, 0]], w.segments[n, :w.counts[n, 1]])
+                for n in range(self.n)]
 
 
 def compiled_compensator(comp: Compensator, num_formations: int) -> Compensator:
@@ -679,6 +781,42 @@ def make_core(num_formations: int, owner: str, **kwargs: Any) -> FormationCore:
 
 #: the Outputs fields that accumulate over an episode (zeroed at its reset)
 _RUNNING_INDEXES = ("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort")
+#: the World's (min_clearance starts at inf, the others at 0)
+_WORLD_INDEXES = ("min_clearance", "deviation_p", "deviation_s", "region_time", "iae_p_region",
+                  "iae_s_region")
+
+
+def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, walls: int) -> Any:
+    """The compiled step's World record: ``settings``, the planner's code, room for n
+    formations' ``circles`` circles and ``walls`` walls (none valid yet: counts 0), the
+    off-line shapes NaN, the planner's state 0, the outputs fresh (clearance inf, the
+    running indexes 0). n = 0: a scenario without obstacles (zero-size arrays, never read)."""
+    from formation_env.envs.kernels import World
+
+    s = settings
+    return World(planner, s.radius, s.margin, s.region, s.offset_max, s.offset_step, s.sample_period,
+                 s.samples_ahead, s.omega, s.offset_rate, s.offset_acc, s.blend_rate, s.blend_acc, s.w_blend,
+                 s.w_offset, s.w_change, np.array(COLUMN_SHAPE), np.zeros((n, circles, 3)),
+                 np.zeros((n, walls, 4)), np.zeros((n, 2), np.int64), np.full((n, 3), np.nan),
+                 np.zeros((n, STATE_SIZE)), np.full((n, 3), np.inf), np.zeros(n, dtype=bool),
+                 np.full(n, np.inf), *(np.zeros(n) for _ in range(5)))
+
+
+def coerce_reactive(value: ReactivePlanner | Mapping[str, Any] | None) -> ReactivePlanner:
+    """ReactivePlanner from itself, None (the defaults) or a dict of overrides; an unknown
+    setting is a ConfigError naming the known ones."""
+    if value is None:
+        return ReactivePlanner()
+    if isinstance(value, ReactivePlanner):
+        return value
+    if isinstance(value, Mapping):
+        known = [f.name for f in fields(ReactivePlanner)]
+        unknown = sorted(set(value) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown reactive_planner setting(s) {unknown}; known: {', '.join(known)}")
+        return ReactivePlanner(**value)
+    raise ConfigError(f"reactive_planner must be a ReactivePlanner or a dict of settings, got "
+                      f"{type(value).__name__}")
 
 
 def _writeable(array: np.ndarray) -> np.ndarray:

@@ -102,6 +102,10 @@ class FormationGymEnv(RenderMixin, gym.Env):
             out["episode_metrics"] = {k: float(v[0]) for k, v in self.core.episode_metrics().items()}
             out["episode_metrics"].update(collision=bool(info["collision"][0]),
                                           diverged=bool(info["diverged"][0]))
+        constraints = self.core.constraints()
+        if constraints is not None:  # safe-control-gym's keys: the three robots' constraints
+            out.update(constraint_values=constraints[0][0].copy(),
+                       constraint_violation=int(constraints[1][0]))
         if self.render_mode == "human":
             self.render()
         return obs.reshape(-1), float(reward[0].sum()), te, tr, out

@@ -66,6 +66,9 @@ from formation_env.geometry.kernels import (
     small_angle_cos_sin,
     wrap,
 )
+from formation_env.obstacles.kernels import nearest_obstacle
+from formation_env.online.constants import BLENDS, REACTIVE
+from formation_env.online.kernels import apply_change, clearance_of, reactive_plan
 from formation_env.planning.kernels import path_pose, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
 from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
@@ -196,6 +199,43 @@ class Outputs(NamedTuple):
     effort: np.ndarray  # (N,) sum Ts mean_i ||v_ref_i||^2
 
 
+class World(NamedTuple):
+    """The obstacles each formation faces and the on-line planning layer
+    (:mod:`formation_env.online`); zero obstacles and NO_PLANNER for the scenarios without
+    them (the step then does none of this record's work). Outputs updated every step."""
+
+    planner: int  # online.constants NO_PLANNER or REACTIVE
+    radius: float  # [m] a robot's footprint for obstacle contact (obstacles.constants.ROBOT_RADIUS)
+    margin: float  # [m] the reactive planner's clearance target
+    region: float  # [m] the plan's centroid this close to an obstacle: "in the obstacle region"
+    offset_max: float  # [m] the reactive planner's lateral offsets: +- this ...
+    offset_step: float  # [m] ... every this
+    sample_period: float  # [s] its samples of the plan ...
+    samples_ahead: int  # ... this many ahead
+    omega: float  # [rad/s] its second-order filter's natural frequency
+    offset_rate: float  # [m/s] |o_dot| bound
+    offset_acc: float  # [m/s^2] |o_ddot| bound
+    blend_rate: float  # [1/s] |l_dot| bound
+    blend_acc: float  # [1/s^2] |l_ddot| bound
+    w_blend: float  # its cost weights
+    w_offset: float
+    w_change: float
+    column: np.ndarray  # (3,) the column shape
+    circles: np.ndarray  # (N, C, 3) rows [cx, cy, r], formation n's first counts[n, 0] valid
+    segments: np.ndarray  # (N, S, 4) rows [ax, ay, bx, by], first counts[n, 1] valid
+    counts: np.ndarray  # (N, 2) int64
+    base_shape: np.ndarray  # (N, 3) the off-line plan's shape (deviation_s; NaN: not measured)
+    state: np.ndarray  # (N, 4) [o, l, o_dot, l_dot] (online.constants STATE_*), zero at reset
+    clearance: np.ndarray  # (N, 3) each robot's footprint to the nearest obstacle [m] (inf: none)
+    hit: np.ndarray  # (N,) bool: a robot touched an obstacle this step (ends the episode)
+    min_clearance: np.ndarray  # (N,) running min of clearance over the episode
+    deviation_p: np.ndarray  # (N,) sum Ts |o|: the references' centroid off the plan [m s]
+    deviation_s: np.ndarray  # (N,) sum Ts ||S_ref - base_shape||
+    region_time: np.ndarray  # (N,) time spent in the obstacle region [s]
+    iae_p_region: np.ndarray  # (N,) sum Ts ||e_P|| in the region (iae_p - this: outside)
+    iae_s_region: np.ndarray  # (N,) sum Ts ||e_S|| in the region
+
+
 class _Work(NamedTuple):
     """What the stages of one call hand each other, row n - lo for formation n."""
 
@@ -205,6 +245,7 @@ class _Work(NamedTuple):
     q_trig: np.ndarray  # (m, 4) the trig terms of J^-1 at the measured q (forward_trig)
     c_des: np.ndarray  # (m,) cos psiFd of the plan
     s_des: np.ndarray  # (m,) sin psiFd
+    region: np.ndarray  # (m,) bool: the plan's centroid is in the obstacle region
 
 
 #: each record's array fields: (dtype, ndim); the other fields are float or int scalars
@@ -226,13 +267,18 @@ _ARRAYS = {
     Signals: {**dict.fromkeys(("pose", "velocity", "v_d", "v_d_dot", "v_err", "v_ref_base", "v_ref",
                                "prev_action"), ("float64", 3)),
               **dict.fromkeys(("q", "q_des", "q_des_dot", "q_err"), ("float64", 2))},
+    World: {"column": ("float64", 1), "circles": ("float64", 3), "segments": ("float64", 3),
+            "counts": ("int64", 2), "base_shape": ("float64", 2), "state": ("float64", 2),
+            "clearance": ("float64", 2), "hit": ("bool", 1),
+            **dict.fromkeys(("min_clearance", "deviation_p", "deviation_s", "region_time", "iae_p_region",
+                             "iae_s_region"), ("float64", 1))},
     Outputs: {"reward": ("float64", 2),
               **dict.fromkeys(("terminated", "truncated", "collision", "diverged", "degenerate"),
                               ("bool", 1)),
               **dict.fromkeys(("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort"),
                               ("float64", 1))},
 }
-_INTS = {"max_cycles", "layer", "control", "base", "substeps", "noise", "kind"}
+_INTS = {"max_cycles", "layer", "control", "base", "substeps", "noise", "kind", "planner", "samples_ahead"}
 
 
 def checked(record: NamedTuple) -> NamedTuple:
@@ -268,13 +314,14 @@ class StepRecordsType(types.StructRef):
 
 class StepRecords(structref.StructRefProxy):
     """The step's records in one structref (the kernel's argument): StepRecords(config,
-    robots, plans, control, compensation, signals, outputs), each checked (:func:`checked`).
+    robots, plans, control, compensation, signals, outputs, world), each checked (:func:`checked`).
     Read back from Python as attributes (the records given, no compiled call). Immutable:
     build a new one when a record changes (~0.2 ms: the checks and numba's typing of the records)."""
 
     def __new__(cls, config: StepConfig, robots: Robots, plans: Plans, control: Control,
-                compensation: Compensation, signals: Signals, outputs: Outputs) -> StepRecords:
-        parts = tuple(checked(r) for r in (config, robots, plans, control, compensation, signals, outputs))
+                compensation: Compensation, signals: Signals, outputs: Outputs, world: World) -> StepRecords:
+        parts = tuple(checked(r) for r in (config, robots, plans, control, compensation, signals, outputs,
+                                           world))
         for part, kind in zip(parts, _PARTS, strict=True):
             if type(part) is not kind:
                 raise TypeError(f"StepRecords: expected a {kind.__name__}, got {type(part).__name__}")
@@ -289,20 +336,22 @@ class StepRecords(structref.StructRefProxy):
     compensation = property(lambda self: self._parts[4], doc="Compensation")
     signals = property(lambda self: self._parts[5], doc="Signals")
     outputs = property(lambda self: self._parts[6], doc="Outputs")
+    world = property(lambda self: self._parts[7], doc="World")
 
     def __reduce__(self):  # a structref cannot be pickled; its records can
         return StepRecords, self._parts
 
 
-_PARTS = (StepConfig, Robots, Plans, Control, Compensation, Signals, Outputs)
-structref.define_proxy(StepRecords, StepRecordsType,
-                       ["config", "robots", "plans", "control", "compensation", "signals", "outputs"])
+_PARTS = (StepConfig, Robots, Plans, Control, Compensation, Signals, Outputs, World)
+structref.define_proxy(StepRecords, StepRecordsType, ["config", "robots", "plans", "control", "compensation",
+                                                     "signals", "outputs", "world"])
 
 
 @jit
-def make_step_records(config, robots, plans, control, compensation, signals, outputs):  # pragma: no cover
+def make_step_records(config, robots, plans, control, compensation, signals, outputs,
+                      world):  # pragma: no cover
     """The StepRecords structref (compiled once and cached, unlike numba's own constructor)."""
-    return StepRecords(config, robots, plans, control, compensation, signals, outputs)
+    return StepRecords(config, robots, plans, control, compensation, signals, outputs, world)
 
 
 def no_control() -> Control:
@@ -451,6 +500,37 @@ def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no c
 
 
 @inline
+def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pragma: no cover - compiled
+    """The on-line planning layer: whether the plan's centroid is in the obstacle region,
+    then (REACTIVE) the reactive planner's change of q_des, q_des_dot
+    (:func:`formation_env.online.kernels.reactive_plan`; after a reset: the state's
+    change, zero, without a new choice). Nothing for formations without obstacles."""
+    circles, segments, counts, state = world.circles, world.segments, world.counts, world.state
+    reactive, region, column = world.planner == REACTIVE, world.region, world.column
+    p = (world.offset_max, world.offset_step, world.sample_period, world.samples_ahead, world.margin,
+         world.radius, world.omega, world.offset_rate, world.offset_acc, world.blend_rate, world.blend_acc,
+         world.w_blend, world.w_offset, world.w_change)
+    steps, q_des, q_des_dot, dt, in_region = robots.steps, sig.q_des, sig.q_des_dot, cfg.dt, w.region
+    num = int(round(2.0 * world.offset_max / world.offset_step)) + 1 if reactive else 0
+    ahead = world.samples_ahead + 1
+    work = (np.empty((num, BLENDS), np.int64), np.empty((num, BLENDS)), np.empty(num), np.empty((num, ahead)),
+            np.empty((BLENDS, ahead)), np.empty(6), np.empty(6), np.empty((1, 6)), np.empty((1, 6)))
+    for n in range(lo, hi):
+        in_region[n - lo] = False
+        if not (stepping or active[n]) or counts[n, 0] + counts[n, 1] == 0:
+            continue
+        circ, seg = circles[n, :counts[n, 0]], segments[n, :counts[n, 1]]
+        in_region[n - lo] = nearest_obstacle(q_des[n, 0], q_des[n, 1], circ, seg)[0] < region
+        if reactive:
+            if stepping:
+                reactive_plan(n, steps[n] * dt, dt, plans, circ, seg, p, column, state[n], q_des[n],
+                              q_des_dot[n], work)
+            else:
+                apply_change(q_des[n], q_des_dot[n], state[n, 0], state[n, 2], state[n, 1], state[n, 3],
+                             column)
+
+
+@inline
 def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no cover - compiled
     """The formation error, then (compensation and residual layers) the control layer:
     eq. 6, J^-1 and K_r^-1 (eq. 2) to v_d, its backward difference v_d_dot, v_err = v_d - v."""
@@ -534,9 +614,9 @@ def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no 
 
 
 @inline
-def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compiled
-    """After a step: reward (RewardWeights), episode end (collision, divergence,
-    truncation) and the running indexes."""
+def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover - compiled
+    """After a step: reward (RewardWeights), episode end (collision with a robot or an
+    obstacle, divergence, truncation) and the running indexes (the World's too)."""
     state, steps, finite = robots.state, robots.steps, w.finite
     q_err, prev_a, v_ref, v_err = sig.q_err, sig.prev_action, sig.v_ref, sig.v_err
     dt, control, max_cycles = cfg.dt, cfg.control != 0, cfg.max_cycles
@@ -547,6 +627,13 @@ def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compil
                                                                  out.collision, out.diverged)
     degen, iae_p, iae_s, itae_p, itae_s = out.degenerate, out.iae_p, out.iae_s, out.itae_p, out.itae_s
     sse_p, sse_s, effort_sum = out.sse_p, out.sse_s, out.effort
+    circles, segments, counts = world.circles, world.segments, world.counts
+    radius, clearance = world.radius, world.clearance
+    hit_out, min_clr, dev_p, dev_s, plan_state = world.hit, world.min_clearance, world.deviation_p, \
+        world.deviation_s, world.state
+    region_time, iae_p_in, iae_s_in, base_shape, q_des = world.region_time, world.iae_p_region, \
+        world.iae_s_region, world.base_shape, sig.q_des
+    in_region = w.region
     for n in range(lo, hi):
         t = steps[n] * dt
         e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
@@ -557,6 +644,22 @@ def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compil
             dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
             d2_min = min(d2_min, dx * dx + dy * dy)
         collision = d2_min < collision_d * collision_d
+        if counts.shape[0] != 0:  # a scenario with obstacles (zero-size: none)
+            hit = False
+            if counts[n, 0] + counts[n, 1] != 0:
+                hit = _obstacles_after_step(n, state, circles[n, :counts[n, 0]], segments[n, :counts[n, 1]],
+                                            radius, clearance, min_clr)
+                if in_region[n - lo]:
+                    region_time[n] += dt
+                    iae_p_in[n] += dt * e_p
+                    iae_s_in[n] += dt * e_s
+                dev_p[n] += dt * abs(plan_state[n, 0])
+                if base_shape[n, 0] == base_shape[n, 0]:  # NaN: no off-line shape to compare with
+                    dev_s[n] += dt * math.sqrt((q_des[n, 3] - base_shape[n, 0]) ** 2
+                                               + (q_des[n, 4] - base_shape[n, 1]) ** 2
+                                               + (q_des[n, 5] - base_shape[n, 2]) ** 2)
+            hit_out[n] = hit
+            collision = collision or hit
         diverged = (not finite[n - lo]) or e_p + e_s > divergence or degen[n]
         terminated = collision or diverged
         terminated_out[n] = terminated
@@ -578,6 +681,19 @@ def _reward_done(lo, hi, cfg, robots, sig, out, w):  # pragma: no cover - compil
         sse_p[n] += dt * (e_p * e_p)
         sse_s[n] += dt * (e_s * e_s)
         effort_sum[n] += dt * (effort / 3.0)
+
+
+@inline
+def _obstacles_after_step(n, state, circles, segments, radius, clearance, min_clr):  # pragma: no cover
+    """Each robot's clearance (its footprint to the nearest obstacle) after the step, the
+    episode's running minimum; True if one touches (clearance < 0)."""
+    hit = False
+    for i in range(3):
+        d = clearance_of(state[0, n, i], state[1, n, i], circles, segments, radius)
+        clearance[n, i] = d
+        min_clr[n] = min(min_clr[n], d)
+        hit = hit or d < 0.0
+    return hit
 
 
 # ---------------------------------------------------------------------- the step
@@ -603,18 +719,21 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     """
     cfg, robots, plans = records.config, records.robots, records.plans
     ctrl, comp, sig, out = records.control, records.compensation, records.signals, records.outputs
+    world = records.world
     lo, hi = max(lo, 0), min(hi, robots.state.shape[1])
     m = max(hi - lo, 0)
     w = _Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
-              np.empty(m))
+              np.empty(m), np.zeros(m, np.bool_))
     if stepping:  # the caller has checked that every action is finite
         _apply_action(lo, hi, action, cfg, robots, sig)
         _integrate(lo, hi, cfg, robots, sig)
     _measure(lo, hi, stepping, active, cfg, robots, sig, out, w)
     code = _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w)
+    if world.counts.shape[0] != 0:  # (zero-size: a scenario without obstacles)
+        _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w)
     _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w)
     _compensate(lo, hi, stepping, active, cfg, comp, sig)
     _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w)
     if stepping:
-        _reward_done(lo, hi, cfg, robots, sig, out, w)
+        _reward_done(lo, hi, cfg, robots, sig, out, world, w)
     return code

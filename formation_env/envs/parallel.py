@@ -145,6 +145,12 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
             self.agents = []
         else:
             infos = {a: {} for a in agents}
+        constraints = core.constraints()
+        if constraints is not None:  # safe-control-gym's keys: each robot's own constraint
+            values, violation = constraints
+            for i, a in enumerate(agents):
+                infos[a].update(constraint_values=values[0, i:i + 1].copy(),
+                                constraint_violation=int(violation[0]))
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos

@@ -17,6 +17,10 @@ Fig. 3:
   (counter-clockwise from +x, the unicycle convention of :mod:`formation_env.robot.dynamics`; not
   the formation heading psiF of :mod:`formation_env.geometry`), in :data:`ROBOT_COLOURS`,
   with its trail (its last ``trail`` positions) as a thin line in the same colour;
+* obstacles (:class:`formation_env.obstacles.Obstacles`, given to :meth:`FormationRenderer.reset`):
+  circles filled and walls as thick lines in :data:`OBSTACLE_COLOUR`;
+* where an on-line planner changes the references (``reactive``): the references' centroid
+  since the reset, dotted (:data:`REFERENCE_COLOUR`), beside the off-line desired path;
 * the time ``"t = 12.3 s"`` top left, the grid spacing bottom right and a legend bottom left
   (``show_legend``).
 
@@ -40,8 +44,8 @@ import numpy as np
 from formation_env.errors import ConfigError, InputError
 from formation_env.validation import as_finite_array
 
-__all__ = ["ACTUAL_EDGE", "CENTROID_COLOUR", "DESIRED_EDGE", "DESIRED_FILL", "PATH_COLOUR",
-           "ROBOT_COLOURS", "VIEWS", "FormationRenderer"]
+__all__ = ["ACTUAL_EDGE", "CENTROID_COLOUR", "DESIRED_EDGE", "DESIRED_FILL", "OBSTACLE_COLOUR",
+           "PATH_COLOUR", "REFERENCE_COLOUR", "ROBOT_COLOURS", "VIEWS", "FormationRenderer"]
 
 #: Fill of the desired triangle (opaque, drawn above the grid and the desired path).
 DESIRED_FILL = "#d3d3d3"
@@ -56,6 +60,10 @@ ROBOT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c")
 PATH_COLOUR = "#c5b0d5"
 #: The actual centroid's trail.
 CENTROID_COLOUR = "#000000"
+#: Obstacles (filled circles, wall segments).
+OBSTACLE_COLOUR = "#8c564b"
+#: The changed references' centroid (dotted): where the on-line planner sent the formation.
+REFERENCE_COLOUR = "#9467bd"
 #: Camera modes (``view``).
 VIEWS = ("follow", "path")
 
@@ -151,6 +159,8 @@ class FormationRenderer:
         self._centroid_n = 0
         self._path = np.empty((0, 2))
         self._bounds = np.empty((0, 2))
+        self._obstacles: Any = None
+        self._reference: list[np.ndarray] = []  # the changed references' centroid since the reset
         self._camera: tuple[float, float, float] | None = None  # path view: (cx, cy, half_w)
         self._fig: Any = None
         self._window: Any = None  # (pyplot figure, AxesImage) of show()
@@ -162,8 +172,10 @@ class FormationRenderer:
         """The last frame's window ``(x_min, x_max, y_min, y_max)`` [m] (None before a draw)."""
         return self._limits if self._fig is not None else None
 
-    def reset(self, path: np.ndarray | None = None, bounds: np.ndarray | None = None) -> None:
-        """Start an episode: clear the trails, set the desired path and (path view) re-frame.
+    def reset(self, path: np.ndarray | None = None, bounds: np.ndarray | None = None,
+              obstacles: Any = None) -> None:
+        """Start an episode: clear the trails, set the desired path and the obstacles and
+        (path view) re-frame.
 
         Args:
             path: (M, 2) desired centroid positions [m] over the episode, drawn as a line
@@ -171,20 +183,28 @@ class FormationRenderer:
             bounds: (K, 2) further points [m] the path view must frame, e.g. the desired
                 robot positions along the path (None: none). The path view also frames
                 ``path`` and the first drawn frame's robots and desired positions.
+            obstacles: the episode's :class:`formation_env.obstacles.Obstacles` (None: none).
 
         Raises:
             InputError: (a ValueError) naming the argument if it is not (K, 2) or not finite.
         """
         new_path = np.empty((0, 2)) if path is None else _points(path, "path")
         new_bounds = np.empty((0, 2)) if bounds is None else _points(bounds, "bounds")
+        if obstacles is not None and not hasattr(obstacles, "circles"):
+            raise InputError(f"obstacles must be an Obstacles or None, got {type(obstacles).__name__}")
         self._path, self._bounds = new_path, new_bounds
+        self._obstacles = obstacles
         self._trail_n = 0
         self._centroid_n = 0
+        self._reference = []
         self._camera = None
         if self._fig is not None:
+            self._reference_line.set_data([], [])
             self._path_line.set_data(self._path[:, 0], self._path[:, 1])
+            self._draw_obstacles()
 
-    def draw(self, pose: np.ndarray, desired: np.ndarray, t: float) -> np.ndarray:
+    def draw(self, pose: np.ndarray, desired: np.ndarray, t: float,
+             reference: np.ndarray | None = None) -> np.ndarray:
         """Append the robots' and centroid's positions to the trails and render a frame.
 
         Args:
@@ -192,6 +212,8 @@ class FormationRenderer:
                 [m, m, rad]; psi counter-clockwise from +x.
             desired: (6,) desired robot positions ``[x1 y1 x2 y2 x3 y3]`` [m].
             t: simulation time [s], printed as ``"t = 12.3 s"``.
+            reference: (2,) the references' centroid [m] when an on-line planner changed
+                them (appended to its dotted trail; None: nothing appended).
 
         Returns:
             (height, width, 3) uint8 RGB frame (a new array, not a view of the canvas).
@@ -213,9 +235,18 @@ class FormationRenderer:
         if not math.isfinite(t_f):
             raise InputError(f"t must be finite, got {t!r}")
 
+        if reference is not None:
+            reference = as_finite_array(reference, "reference")
+            if reference.shape != (2,):
+                raise InputError(f"reference must have shape (2,) [x, y], got {reference.shape}")
         if self._fig is None:
             self._build()
+            self._draw_obstacles()
         self._push_trail(pose[:, :2])
+        if reference is not None:
+            self._reference.append(reference)
+            ref = np.array(self._reference)
+            self._reference_line.set_data(ref[:, 0], ref[:, 1])
         xy_d = desired.reshape(3, 2)
         if self.view == "follow":
             cx, cy = pose[:, :2].mean(axis=0)
@@ -398,6 +429,13 @@ class FormationRenderer:
             self._trails.append(line)
         self._centroid_line = Line2D([], [], color=CENTROID_COLOUR, linewidth=1.2, zorder=2.5)
         ax.add_line(self._centroid_line)
+        self._reference_line = Line2D([], [], color=REFERENCE_COLOUR, linewidth=1.5, linestyle=":",
+                                      zorder=2.4)
+        ax.add_line(self._reference_line)
+        self._walls = LineCollection([], colors=OBSTACLE_COLOUR, linewidths=3.0, zorder=0.8,
+                                     capstyle="round")
+        ax.add_collection(self._walls, autolim=False)
+        self._circles: list[Any] = []
         self._actual_line = Line2D([], [], color=ACTUAL_EDGE, linewidth=1.5, linestyle=(0, (5, 3)),
                                    zorder=3)
         ax.add_line(self._actual_line)
@@ -417,6 +455,23 @@ class FormationRenderer:
         self._fig, self._canvas, self._ax = fig, canvas, ax
         self._limits: tuple[float, float, float, float] | None = None
         self._half_w: float | None = None
+
+    def _draw_obstacles(self) -> None:
+        """Replace the drawn obstacles by the episode's (static: drawn once per reset)."""
+        from matplotlib.patches import Circle
+
+        for patch in self._circles:
+            patch.remove()
+        self._circles = []
+        obs = self._obstacles
+        if obs is None:
+            self._walls.set_segments([])
+            return
+        self._walls.set_segments(obs.segments.reshape(-1, 2, 2))
+        for cx, cy, r in obs.circles:
+            patch = Circle((cx, cy), r, facecolor=OBSTACLE_COLOUR, edgecolor="none", zorder=0.8)
+            self._ax.add_patch(patch)
+            self._circles.append(patch)
 
     def _legend_overlay(self) -> tuple[slice, slice, np.ndarray, np.ndarray] | None:
         """The legend drawn once on a transparent canvas of the frame's size: (rows, cols,

@@ -114,6 +114,12 @@ class FormationVecEnv(VecEnv):
         # dicts cost ~0.45 ms at N = 4096, a sixth of a step. SB3 only reads those infos
         # (its wrappers copy an info before adding to it); copy one before writing into it.
         infos: list[dict[str, Any]] = [{}] * self.num_envs
+        constraints = core.constraints()
+        if constraints is not None:  # safe-control-gym's keys, each robot slot its own constraint
+            values = constraints[0].reshape(-1, 1)
+            violation = np.repeat(constraints[1], 3).astype(int).tolist()
+            infos = [{"constraint_values": values[j], "constraint_violation": violation[j]}
+                     for j in range(self.num_envs)]
         if done.any():
             idx = np.flatnonzero(done)
             final = list(obs[idx].reshape(3 * idx.size, -1))  # one copy, a row view per slot
@@ -129,7 +135,7 @@ class FormationVecEnv(VecEnv):
             elapsed = round(time.time() - self._t_start, 6)
             for j, k in enumerate(idx.tolist()):
                 for i in range(3):
-                    infos[3 * k + i] = {"terminal_observation": final[3 * j + i],
+                    infos[3 * k + i] = {**infos[3 * k + i], "terminal_observation": final[3 * j + i],
                                         "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j],
                                         "episode": {"r": returns[j][i], "l": lengths[j], "t": elapsed}}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()

@@ -94,7 +94,12 @@ class Scenario:
         randomization: robot-layer randomisation (theta, payload, noise, initial offsets).
         duration: episode length [s] (truncation: the env's default max_cycles is
             duration / dt). Default: the plan's table span for a tabulated plan or
-            :class:`TrajectoryTask`, else 60 s (the paper's run).
+            :class:`TrajectoryTask`, the scene's duration for a scene, else 60 s (the
+            paper's run).
+        scene: an obstacle scene (:data:`formation_env.obstacles.scenes.SCENES` name, or a
+            :data:`~formation_env.obstacles.scenes.SceneFactory`): it then gives each
+            episode its plan, its obstacles and the ``scheduled`` planner's shape schedule
+            (``plan`` and ``plan_kwargs`` are not used). None: no obstacles.
     """
 
     name: str
@@ -102,10 +107,19 @@ class Scenario:
     plan_kwargs: dict[str, Any] = field(default_factory=dict)
     randomization: Randomization = field(default_factory=Randomization)
     duration: float | None = None
+    scene: str | Callable[..., Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"Scenario.name must be a non-empty string, got {self.name!r}")
+        if isinstance(self.scene, str):
+            from formation_env.obstacles.scenes import SCENES
+
+            if self.scene not in SCENES:
+                raise ConfigError(f"Scenario.scene: unknown scene {self.scene!r}; known: {', '.join(SCENES)}")
+        elif self.scene is not None and not callable(self.scene):
+            raise ConfigError(f"Scenario.scene must be a scene name, a scene factory or None, got "
+                              f"{type(self.scene).__name__}")
         plan = self.plan
         if isinstance(plan, str):
             if plan != "random" and plan not in PLAN_NAMES:
@@ -133,6 +147,10 @@ class Scenario:
                 raise ConfigError(f"Scenario.plan_kwargs: random plans do not take {unknown}; "
                                   f"known: {', '.join(known)}")
         duration = self.duration
+        if duration is None and isinstance(self.scene, str):
+            from formation_env.obstacles.scenes import SCENE_DURATIONS
+
+            duration = SCENE_DURATIONS[self.scene]
         if duration is None:
             duration = DEFAULT_DURATION
             if isinstance(plan, FormationPlan) and plan.tables is not None:
@@ -189,6 +207,27 @@ class Scenario:
                                   f"of {n} formations, got {got}")
         out.require_grid(dt)
         return out
+
+    def make_scene(self, seeds: np.ndarray, episodes: np.ndarray, dt: float = 0.1) -> Any:
+        """The obstacle scene of len(seeds) formations (:class:`formation_env.obstacles.scenes.Scene`:
+        plan, obstacles, schedule), or None for a scenario without one."""
+        if self.scene is None:
+            return None
+        from formation_env.obstacles.scenes import SCENES, Scene
+
+        factory = SCENES[self.scene] if isinstance(self.scene, str) else self.scene
+        n = len(seeds)
+        out = factory(_seeds(seeds, None), _episodes(episodes, n), dt)
+        if not isinstance(out, Scene) or out.plan.num_formations != n or len(out.obstacles) != n:
+            raise ConfigError(f"scenario {self.name!r}: the scene factory must return a Scene of {n} "
+                              f"formations")
+        out.plan.require_grid(dt)
+        return out
+
+    @property
+    def has_obstacles(self) -> bool:
+        """True if episodes of this scenario have an obstacle scene."""
+        return self.scene is not None
 
     @property
     def _random_spec(self) -> RandomPlanSpec:
@@ -279,6 +318,12 @@ SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType(
             plan_kwargs={"families": ("lemniscate",)},
             randomization=Randomization(theta_scale=0.2, init_offset=(0.1, 0.1, 0.1)),
         ),
+        # Obstacle scenes (formation_env.obstacles.scenes; the on-line planning layer's
+        # tasks): nominal robots, no noise, started in the desired formation.
+        "corridor": Scenario("corridor", scene="corridor"),
+        "gap": Scenario("gap", scene="gap"),
+        "obstacle_field": Scenario("obstacle_field", scene="obstacle_field"),
+        "paper_obstacles": Scenario("paper_obstacles", scene="paper_obstacles"),
     }
 )
 
