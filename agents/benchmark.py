@@ -62,14 +62,10 @@ from formation_env.cli import (
 from formation_env.envs.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.envs.scenarios import get_scenario
 from formation_env.files import atomic_write_text, strict_json
-from formation_env.obstacles.scenes import SCENES as _SCENES
+from formation_env.obstacles.scenes import SUITE as OBSTACLE_SUITE
 from formation_env.online import ONLINE_PLANNERS
 from formation_env.sim.constants import DEFAULT_NOISE_METHOD, NOISE_METHODS
 from formation_env.validation import config_int
-
-#: the obstacle suite's scenarios (agents.obstacle_suite.SUITE; named here so the CLI
-#: needs no import of the suite's rollout code to parse)
-OBSTACLE_SUITE = tuple(_SCENES)
 
 __all__ = ["POLICY_DIR", "SCENARIOS", "main", "main_evaluate", "parse_policies", "run_benchmark", "summarise"]
 

@@ -33,14 +33,14 @@ import numpy as np
 from agents.evaluation import TEST_SEED0, Method
 from agents.stats import mean_ci95, wilson_ci95
 from formation_env.envs.sb3 import make_vec_env
-from formation_env.obstacles.scenes import SCENES
+from formation_env.obstacles.scenes import SUITE as SCENE_SUITE
 from formation_env.online import ONLINE_PLANNERS
 
 __all__ = ["GOAL_RADIUS", "SUITE", "obstacle_rollout", "planner_method", "run_obstacle_suite",
            "suite_markdown"]
 
 #: the obstacle scenarios (formation_env.obstacles.scenes: corridor, gap, obstacle_field, paper_obstacles)
-SUITE = tuple(SCENES)
+SUITE = SCENE_SUITE
 #: [m] the centroid this close to the off-line plan's last point has reached the goal
 GOAL_RADIUS = 0.5
 #: per-run metrics summarised as mean +- 95 % t-interval

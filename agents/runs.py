@@ -29,7 +29,7 @@ __all__ = ["ALGO_DEFAULTS", "LAYERS", "VALIDATION_SEED", "TrainConfig", "Trainin
            "check_run_dir", "empty_run_dir", "sidecar", "sigterm_as_interrupt", "validate"]
 
 VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0..
-LAYERS = ("compensation", "residual")
+LAYERS = ("compensation", "residual", "planning", "control")
 #: TrainConfig's integer fields and their minimum (checkpoints 0: none).
 _COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
            "checkpoints": 0, "torch_threads": 1, "obs_history": 0}

@@ -186,11 +186,13 @@ RESIDUAL = {"algo": "ppo", "layer": "residual"}
 ZIP_ERRORS = {  # zip, its sidecar's config (None: no sidecar), evaluate's flags, the message
     "no_sidecar_no_flags": (
         "ppo", None, [],
-        "p.zip has no sidecar p.json: give --layer (velocity | compensation | residual: where it acts), "
+        "p.zip has no sidecar p.json: give --layer (velocity | compensation | residual | planning | control: "
+        "where it acts), "
         "or write the sidecar (docs/sidecar.md)"),
     "neither_layer_nor_algo": (
         "custom", None, [],
-        "give --layer (velocity | compensation | residual: where it acts) and --algo (ppo | sac"),
+        "give --layer (velocity | compensation | residual | planning | control: where it acts) and --algo "
+        "(ppo | sac"),
     "wrong_layer": (
         "ppo", None, ["--layer", "compensation"],
         "policy p.zip: its observation_space has shape (31,), but the compensation layer (the flags) gives "

@@ -48,10 +48,14 @@ def outcome(scenario: str, planner: str, seeds: range, layer: str = "residual") 
 
 
 def test_scheduled_on_paper_obstacles_is_the_paper_run_and_passes_them():
-    paper = FormationCore(1, scenario="paper", action_layer="residual")
+    """The same run to 1e-9 (the obstacles change nothing but the reward's proximity term,
+    weighted 0 here: the rewards are equal too)."""
+    no_proximity = {"proximity": 0.0}
+    paper = FormationCore(1, scenario="paper", action_layer="residual", reward=no_proximity)
     paper.reset(seed=0)
     a = run(paper, record=True)
-    core = FormationCore(1, scenario="paper_obstacles", action_layer="residual", online_planner="scheduled")
+    core = FormationCore(1, scenario="paper_obstacles", action_layer="residual", online_planner="scheduled",
+                         reward=no_proximity)
     core.reset(seed=0)
     b = run(core, record=True)
     assert len(a["q"]) == len(b["q"]) == 600 and core.outputs.truncated[0]
@@ -181,3 +185,127 @@ def test_bad_settings_are_config_errors():
     with pytest.raises(ConfigError, match="samples_ahead"):
         ReactivePlanner(samples_ahead=0)
     assert list(ONLINE_PLANNERS) == ["none", "scheduled", "reactive"]
+
+
+# ---------------------------------------------------------------- planning and control layers
+@pytest.mark.parametrize("layer", ["planning", "control"])
+@pytest.mark.parametrize("scenario", OBSTACLE_SCENARIOS)
+def test_checkers_on_the_planning_and_control_layers(layer, scenario):
+    check_every_face({"action_layer": layer, "scenario": scenario}, parallel_cycles=40, aec_cycles=15)
+
+
+@pytest.mark.parametrize("scenario", ["paper", "gap"])
+def test_a_zero_planning_action_is_the_paper_controller_on_the_plan(scenario):
+    """planning with a = 0 keeps the off-line references: the same run as the residual
+    layer's zero residual (adaptive compensation), to the bit."""
+    a = FormationCore(1, scenario=scenario, action_layer="residual")
+    b = FormationCore(1, scenario=scenario, action_layer="planning")
+    a.reset(seed=5)
+    b.reset(seed=5)
+    ra, rb = run(a, record=True), run(b, record=True)
+    for name in ("q", "q_des", "q_des_dot", "v_ref", "reward"):
+        np.testing.assert_array_equal(rb[name], ra[name], err_msg=name)
+
+
+def test_planning_actions_are_targets_followed_within_the_limits():
+    settings = ReactivePlanner()
+    core = FormationCore(1, scenario="paper", action_layer="planning")
+    core.reset(seed=0)
+    action = np.zeros((1, 3, 2))
+    action[0, :, 0] = (0.2, 0.3, 0.4)  # mean 0.3: o -> 0.3 offset_max
+    action[0, :, 1] = (0.5, 0.5, 2.0)  # clipped to 1 each, then the mean 2 / 3
+    states = []
+    for _ in range(300):
+        core.advance(action)
+        states.append(core._world.state[0].copy())
+    state = np.array(states)
+    assert state[-1, 0] == pytest.approx(0.3 * settings.offset_max, abs=1e-3)
+    assert state[-1, 1] == pytest.approx(2.0 / 3.0, abs=1e-3)
+    assert np.abs(state[:, 2]).max() <= settings.offset_rate + 1e-12
+    assert np.abs(np.diff(state[:, 2])).max() / core.dt <= settings.offset_acc + 1e-9
+    plan_q, _ = core.plan(core.sim.t)
+    psi = plan_q[0, 2]
+    left = np.array([-np.cos(psi), np.sin(psi)])
+    np.testing.assert_allclose(core.signals["q_des"][0, :2], plan_q[0, :2] + state[-1, 0] * left, atol=1e-12)
+
+
+def test_the_control_layer_turns_point_velocities_into_v_d_by_k_r_inverse():
+    """With no compensation beneath, v_ref is v_d = [forward, left / a] * 0.5 m/s (eq. 2 in
+    the robot's frame), clipped to the servo limits."""
+    from formation_env.envs.constants import CONTROL_POINT_SPEED
+
+    core = FormationCore(2, scenario="paper", action_layer="control", residual_base="none")
+    core.reset(seed=0)
+    rng = np.random.default_rng(0)
+    a = core.robot.a
+    for _ in range(20):
+        action = rng.uniform(-1.2, 1.2, (2, 3, 2))
+        core.advance(action)
+        clipped = np.clip(action, -1, 1)
+        v_d = np.stack([clipped[..., 0] * CONTROL_POINT_SPEED, clipped[..., 1] * CONTROL_POINT_SPEED / a], -1)
+        np.testing.assert_allclose(core.signals["v_d"], v_d, atol=1e-12)
+        v_ref = np.clip(v_d, -core.ref_max, core.ref_max)
+        np.testing.assert_allclose(core.signals["v_ref"], v_ref, atol=1e-12)
+        np.testing.assert_allclose(core.signals["v_err"], v_d - core.signals["velocity"], atol=1e-12)
+
+
+def test_the_obstacle_observation_block_matches_the_geometry():
+    """The nearest-K block and the lidar equal formation_env.obstacles' numpy queries on the
+    measured poses (an independent loop over the same per-point kernels' numpy API, and
+    argsort there, insertion here), scaled as extra_fields says; the path error is q_err
+    turned into the path frame."""
+    from formation_env.envs.observation import extra_fields
+
+    core = FormationCore(2, scenario="obstacle_field", action_layer="planning", obstacle_obs=3, lidar_rays=8,
+                         lidar_range=2.5)
+    core.reset(seed=7)
+    for _ in range(60):
+        core.advance(np.zeros((2, 3, 2)))
+    obs, s = core.obs, core.signals
+    f = {x.name: x for x in extra_fields("planning", 3, 8)}
+    pose = s["pose"]
+    for n, obstacles in enumerate(core.obstacles):
+        size = max(s["q_des"][n, 3], s["q_des"][n, 4])
+        rel, dist, mask = obstacles.nearest_k(pose[n], 3)
+        block = obs[n][:, f["obstacles"].index].reshape(3, 3, 4)
+        np.testing.assert_allclose(block[..., :2], np.clip(rel / size, -10, 10), atol=1e-5)
+        np.testing.assert_allclose(block[..., 2], dist / size, atol=1e-5)
+        np.testing.assert_array_equal(block[..., 3], mask)
+        lidar = obstacles.lidar(pose[n], 8, 2.5) / 2.5
+        np.testing.assert_allclose(obs[n][:, f["lidar"].index], lidar, atol=1e-5)
+        psi = s["q_des"][n, 2]
+        along = s["q_err"][n, 0] * np.sin(psi) + s["q_err"][n, 1] * np.cos(psi)
+        left = -s["q_err"][n, 0] * np.cos(psi) + s["q_err"][n, 1] * np.sin(psi)
+        np.testing.assert_allclose(obs[n][:, f["path_error"].index], [[along, left]] * 3, atol=1e-5)
+    assert core.obs_dim == f["lidar"].offset + 8
+
+
+def test_planning_layer_settings_are_checked():
+    with pytest.raises(ConfigError, match="online_planner must be 'none' or 'scheduled'"):
+        FormationCore(1, action_layer="planning", online_planner="reactive")
+    with pytest.raises(ConfigError, match="obstacle_obs"):
+        FormationCore(1, action_layer="planning", obstacle_obs=-1)
+    assert FormationCore(1, action_layer="planning").obstacle_obs == 4
+    assert FormationCore(1, action_layer="residual").obs_dim == FormationCore(1, action_layer="residual",
+                                                                                  scenario="gap").obs_dim
+
+
+def test_the_mixed_training_scene_is_its_parts_formation_by_formation():
+    from formation_env.obstacles.scenes import MIXED, SCENES
+
+    seeds = np.arange(40, dtype=np.uint64)
+    episodes = np.zeros(40, np.uint64)
+    mixed = SCENES["mixed"](seeds, episodes, 0.1)
+    kinds = set()
+    for k in range(40):
+        for name in MIXED:
+            alone = SCENES[name](seeds[k:k + 1], episodes[k:k + 1], 0.1)
+            if alone.obstacles[0] == mixed.obstacles[k]:
+                kinds.add(name)
+                q_a, _ = alone.plan(np.array([3.0]))
+                q_m, _ = mixed.plan.select([k])(np.array([3.0]))
+                np.testing.assert_array_equal(q_m, q_a)
+                break
+        else:
+            raise AssertionError(f"formation {k}'s scene is none of {MIXED}")
+    assert kinds == set(MIXED)

@@ -95,8 +95,8 @@ def test_estimates_for_another_batch_size_are_a_config_error():
 
 def test_one_list_of_names_per_layer():
     assert COMPENSATORS.names == ("none", "fixed", "adaptive") == METHODS
-    assert ACTION_LAYERS.names == ("velocity", "compensation", "residual")
-    assert [ACTION_LAYERS[n].code for n in ACTION_LAYERS] == [0, 1, 2]
+    assert ACTION_LAYERS.names == ("velocity", "compensation", "residual", "planning", "control")
+    assert [ACTION_LAYERS[n].code for n in ACTION_LAYERS] == [0, 1, 2, 3, 4]
     assert PLAN_NAMES == PLANS.names and "paper" in PLANS and "random_smooth" in PLANS
     assert isinstance(make_compensator("fixed", THETA), FixedCompensation)
     assert make_plan("circle", n=2)(np.zeros(2))[0].shape == (2, 6)

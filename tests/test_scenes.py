@@ -96,7 +96,8 @@ def _half_width(l: np.ndarray) -> np.ndarray:
 
 def test_api() -> None:
     assert isinstance(SCENES, MappingProxyType) and isinstance(SCENE_DURATIONS, MappingProxyType)
-    assert set(SCENES) == set(SCENE_DURATIONS) == {"corridor", "gap", "obstacle_field", "paper_obstacles"}
+    names = {"corridor", "gap", "obstacle_field", "paper_obstacles", "mixed"}
+    assert set(SCENES) == set(SCENE_DURATIONS) == names
     for factory in SCENES.values():
         scene = factory(np.arange(3, dtype=np.uint64), np.zeros(3, dtype=np.uint64), DT)
         assert isinstance(scene, Scene) and scene.num_formations == 3

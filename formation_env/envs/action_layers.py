@@ -8,6 +8,16 @@ Per robot, a normalised action a in [-1, 1]^2 becomes the robot layer's input v_
   compensation layer (it observes v_d, v_d_dot, v and the velocity error).
 * ``residual``: v_ref = v_ref_base + a * residual_scale, v_ref_base from a compensator
   under the residual (``residual_base``, adaptive by default); a = 0 gives it exactly.
+* ``planning``: the agent is the on-line planning layer: the mean over the robots of
+  a[0] * offset_max and clip(a[1], 0, 1) are the targets of the references' lateral offset
+  [m] and shape blend (to the column), followed rate- and acceleration-limited as the
+  reactive planner's (:mod:`formation_env.online`); the control layer, J^-1, K_r^-1 and
+  the compensator (``residual_base``) run beneath: a = 0 gives the off-line plan with the
+  paper's controller.
+* ``control``: the agent is the control layer: each robot's a * CONTROL_POINT_SPEED
+  (0.5 m/s) is its point of interest's desired velocity in its own frame [forward, left];
+  K_r^-1 (eq. 2: u = forward, w = left / a) makes it v_d, and the compensator
+  (``residual_base``) v_ref, in the same step.
 
 v_ref is then clipped to +-ref_max (the servo accepts no more).
 """
@@ -44,4 +54,9 @@ ACTION_LAYERS: Registry[ActionLayer] = Registry("action_layer", [
                                  "v_ref = a ref_max, v_d observed: replaces compensation")),
     ("residual", ActionLayer("residual", constants.RESIDUAL, True, True,
                              "v_ref = base + a residual_scale: a residual on a compensator")),
+    ("planning", ActionLayer("planning", constants.PLANNING, True, True,
+                             "a sets the references' lateral offset and shape blend: replaces on-line "
+                             "planning")),
+    ("control", ActionLayer("control", constants.CONTROL, True, True,
+                            "a is each robot's desired point velocity: replaces the control layer")),
 ])

@@ -4,7 +4,9 @@ this, neither imports the other for it)."""
 #: The action layers' codes in the compiled step (formation_env.envs.action_layers holds
 #: their names and meaning; the step dispatches on these integers: function arguments
 #: would defeat numba's cache).
-VELOCITY, COMPENSATION, RESIDUAL = 0, 1, 2
+VELOCITY, COMPENSATION, RESIDUAL, PLANNING, CONTROL = 0, 1, 2, 3, 4
+#: [m/s] the control layer's point velocity at |a| = 1 (per axis, in the robot's frame)
+CONTROL_POINT_SPEED = 0.5
 
 # ---------------------------------------------------------------------- observation layout
 #: The per-robot observation, in order: (field, size, which action layers have it, quantity,

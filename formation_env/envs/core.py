@@ -35,12 +35,19 @@ from formation_env import geometry
 from formation_env.compensation import COMPENSATORS, Compensator, make_compensator
 from formation_env.envs import observation
 from formation_env.envs.action_layers import ACTION_LAYERS
-from formation_env.envs.constants import OBS_CLIP, OBS_Q_DES_DOT_SCALE, OBS_Q_ERR_SCALE
+from formation_env.envs.constants import (
+    CONTROL,
+    CONTROL_POINT_SPEED,
+    OBS_CLIP,
+    OBS_Q_DES_DOT_SCALE,
+    OBS_Q_ERR_SCALE,
+    PLANNING,
+)
 from formation_env.envs.scenarios import Scenario, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.obstacles.constants import COLUMN_SHAPE
 from formation_env.online import ONLINE_PLANNERS, ReactivePlanner
-from formation_env.online.constants import NO_PLANNER, STATE_SIZE
+from formation_env.online.constants import AGENT, NO_PLANNER, STATE_SIZE
 from formation_env.planning import FormationPlan, PlanTable
 from formation_env.robot.params import RobotParams, preset_theta
 from formation_env.sim.constants import DEFAULT_NOISE_METHOD
@@ -59,7 +66,8 @@ class RewardWeights:
     """Cooperative reward per step (shared by the three robots):
 
     r_i = -Ts (pose ||q_err_P|| + shape ||q_err_S|| + velocity ||v_d,i - v_i||
-               + effort ||a_i||^2) - failure [terminated by collision/divergence]
+               + effort ||a_i||^2 + deviation (|o| + l) + proximity max(0, 1 - clearance_i / 0.5 m))
+         - failure [terminated by collision/divergence]
 
     for robot i: the formation terms are the team's, the velocity-tracking and effort
     terms the robot's own (credit where it is due: each robot's compensation layer tracks
@@ -71,6 +79,16 @@ class RewardWeights:
     velocity: float = 0.1
     effort: float = 0.01
     failure: float = 10.0
+    #: the references' change by an on-line planner or a planning-layer agent, per step
+    #: Ts deviation (|o| [m] + l): without it a planning agent is free to move the
+    #: references anywhere (the formation error is measured against them). 0 without a
+    #: planner.
+    deviation: float = 0.1
+    #: a robot's closeness to an obstacle, per step Ts proximity max(0, 1 - clearance /
+    #: PROXIMITY_RANGE) (0.5 m): a dense warning before the failure penalty of a contact
+    #: (without it a planning agent's return only told it that it hit something). 0
+    #: without obstacles.
+    proximity: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):  # finite and >= 0: a NaN weight would poison every return
@@ -176,6 +194,18 @@ class FormationCore:
             measured, did and was asked, e.g. velocity, prev_action, v_d; most recent
             first, zeros before the episode's start), so a memoryless policy sees enough
             of the dynamics to adapt to the robot it drives. Default 0: today's layout.
+        online_planner: the on-line planning layer (:data:`formation_env.online.ONLINE_PLANNERS`):
+            ``none`` (default: the plan's references), ``scheduled`` (an obstacle scene's
+            timed shape change, the paper's remedy) or ``reactive`` (shifts the centroid
+            and narrows the shape near obstacles, rate-limited). The ``planning`` action
+            layer is the planner itself (``none`` or ``scheduled`` beneath it).
+        reactive_planner: :class:`formation_env.online.ReactivePlanner` settings (or a
+            dict of overrides): the reactive planner's and the planning layer's offsets,
+            limits and margins, the robots' footprint radius for obstacle contact.
+        obstacle_obs: K nearest obstacles in each robot's observation, and lidar_rays:
+            its lidar rays (range lidar_range [m]), as the block of
+            :func:`formation_env.envs.observation.extra_fields`. Default None: K = 4 and 16
+            rays at the planning and control layers, none elsewhere.
     """
 
     def __init__(
@@ -199,11 +229,25 @@ class FormationCore:
         obs_history: int = 0,
         online_planner: str = "none",
         reactive_planner: ReactivePlanner | Mapping[str, Any] | None = None,
+        obstacle_obs: int | None = None,
+        lidar_rays: int | None = None,
+        lidar_range: float = 4.0,
     ) -> None:
         self.layer = ACTION_LAYERS.resolve(action_layer)  # a ConfigError naming the known ones
         self.online = ONLINE_PLANNERS.resolve(online_planner)
+        if self.layer.code == PLANNING and self.online.code != NO_PLANNER:
+            raise ConfigError(f"action_layer 'planning' is the on-line planner itself: online_planner must "
+                              f"be 'none' or 'scheduled' (the agent then changes the timed schedule's "
+                              f"references), got {online_planner!r}")
         self.online_planner = online_planner
         self.reactive_planner = coerce_reactive(reactive_planner)
+        #: the step's planner code: the agent's targets at the planning layer
+        self._planner_code = AGENT if self.layer.code == PLANNING else self.online.code
+        self.obstacle_obs = (observation.DEFAULT_OBSTACLE_OBS.get(action_layer, 0) if obstacle_obs is None
+                             else config_int(obstacle_obs, "obstacle_obs", low=0))
+        self.lidar_rays = (observation.DEFAULT_LIDAR_RAYS.get(action_layer, 0) if lidar_rays is None
+                           else config_int(lidar_rays, "lidar_rays", low=0))
+        self.lidar_range = config_real(lidar_range, "lidar_range", low=0.0, strict=True)
         if not isinstance(residual_base, Compensator):
             COMPENSATORS.resolve(residual_base, "residual_base")  # a ConfigError naming the known ones
         estimate_error = config_real(estimate_error, "estimate_error")
@@ -245,7 +289,12 @@ class FormationCore:
         self.estimate_error = estimate_error
         self._controller = self._make_controller() if self.layer.runs_control else None
         self.obs_history = config_int(obs_history, "obs_history", low=0)
-        self.frame_dim = observation.frame_dim(action_layer)  # what the compiled step writes
+        self._extra = observation.extra_fields(action_layer, self.obstacle_obs, self.lidar_rays)
+        # what the compiled step writes: the layer's fields, then the obstacle block (if any)
+        self.frame_dim = observation.frame_dim(action_layer) + sum(f.size for f in self._extra)
+        # the World (obstacles, the planner's state) is needed without a scene too when the
+        # agent plans or the obstacle block is observed
+        self._needs_world = self.layer.code == PLANNING or bool(self._extra)
         # the history's entries of a frame, and its (N, 3, H, k) store (k = their count)
         self._history_index = observation.history_index(action_layer)
         self.obs_dim = self.frame_dim + self.obs_history * self._history_index.size  # entries per robot
@@ -256,6 +305,7 @@ class FormationCore:
         # with an obstacle scene is reset, then (N, C, 3) circles and (N, S, 4) walls, grown
         # as a reset needs more rows
         self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
+        self._scene_rows = np.zeros(self.n, dtype=bool)  # episodes drawn from an obstacle scene
         n = self.n
         # the records the step kernel reads and writes (formation_env.envs.kernels): the
         # signals and outputs are written in place, the observation is a new array each step
@@ -311,11 +361,16 @@ class FormationCore:
             dt=self.dt, w_pose=w.pose, w_shape=w.shape, w_velocity=w.velocity, w_effort=w.effort,
             w_failure=w.failure, collision=self.collision_distance, divergence=self.divergence_error,
             max_cycles=self.max_cycles, layer=self.layer.code, control=int(self.layer.runs_control),
-            base=int(self.layer.has_base), substeps=self.sim.substeps, obs_clip=OBS_CLIP,
+            base=int(self.layer.has_base and self.layer.code != CONTROL), substeps=self.sim.substeps,
+            obs_clip=OBS_CLIP,
             noise=noise, residual_scale=self.residual_scale.copy(), inv_v_max=1.0 / self.v_max,
             inv_acc_scale=1.0 / self.acc_scale, inv_err_scale=1.0 / np.array(OBS_Q_ERR_SCALE),
             inv_qdot_scale=1.0 / np.array(OBS_Q_DES_DOT_SCALE),
-            noise_std=np.array([*r.pose_noise, *r.vel_noise], np.float64))
+            noise_std=np.array([*r.pose_noise, *r.vel_noise], np.float64), w_deviation=w.deviation,
+            w_proximity=w.proximity,
+            point_speed=CONTROL_POINT_SPEED, obs_extra=self._extra[0].offset if self._extra else -1,
+            obs_k=self.obstacle_obs, obs_lidar=self.lidar_rays, lidar_range=self.lidar_range,
+            lidar_angles=np.arange(self.lidar_rays) * (2.0 * np.pi / max(self.lidar_rays, 1)))
 
     # ------------------------------------------------------------------ construction
     def _resolve_max_cycles(self, value: int | None, scenario: Scenario) -> int:
@@ -435,6 +490,9 @@ class FormationCore:
         else:
             self.sim.reset(pose0, seed=keys, indices=idx)
         self._signals.prev_action[idx] = 0.0
+        if self.layer.code == CONTROL:  # the agent's v_d and its compensator's v_ref: none yet
+            self._signals.v_d[idx] = 0.0
+            self._signals.v_ref_base[idx] = 0.0
         self._reset_world(idx, scene, indices is None)
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
@@ -462,8 +520,9 @@ class FormationCore:
         """The World rows idx for a new episode: the scene's obstacles (none: zero rows),
         the planner's state and the obstacle outputs zeroed. A full reset without a scene
         drops the arrays (zero-size: the step does no obstacle work)."""
+        self._scene_rows[idx] = scene is not None
         world = self._world
-        if scene is None and (full or world.counts.shape[0] == 0):
+        if scene is None and not self._needs_world and (full or world.counts.shape[0] == 0):
             if world.counts.shape[0] != 0:
                 self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
             return
@@ -474,7 +533,7 @@ class FormationCore:
         if world.counts.shape[0] == 0 or full or circles > world.circles.shape[1] \
                 or walls > world.segments.shape[1]:
             old = world
-            world = world_record(self.reactive_planner, self.online.code, n, circles, walls)
+            world = world_record(self.reactive_planner, self._planner_code, n, circles, walls)
             if old.counts.shape[0] != 0 and not full:  # keep the other formations' rows
                 world.circles[:, :old.circles.shape[1]] = old.circles
                 world.segments[:, :old.segments.shape[1]] = old.segments
@@ -682,9 +741,9 @@ class FormationCore:
 
     @property
     def has_obstacles(self) -> bool:
-        """True while the formations' episodes come from a scenario with obstacles (the
-        World arrays exist: constraint infos and obstacle metrics are reported)."""
-        return self._world.counts.shape[0] != 0
+        """True while some formation's episode comes from a scenario with obstacles (then
+        constraint infos and obstacle metrics are reported, for every formation)."""
+        return bool(self._scene_rows.any())
 
     def obstacle_metrics(self, indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The obstacle indexes of the current episodes, (N,) or (len(indices),):

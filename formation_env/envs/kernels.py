@@ -45,6 +45,7 @@ from formation_env._jit import inline, jit
 from formation_env.compensation.kernels import NONE, compensate, leak_factors, saturation
 from formation_env.control.kernels import control_law, differentiate, formation_error, robot_velocities
 from formation_env.envs.constants import (
+    CONTROL,
     OBS_OWN_ERROR,
     OBS_PATH_HEADING,
     OBS_PREV_ACTION,
@@ -56,6 +57,7 @@ from formation_env.envs.constants import (
     OBS_V_ERR,
     OBS_V_REF_BASE,
     OBS_VELOCITY,
+    PLANNING,
 )
 from formation_env.geometry.kernels import (
     SMALL_ANGLE,
@@ -66,9 +68,10 @@ from formation_env.geometry.kernels import (
     small_angle_cos_sin,
     wrap,
 )
-from formation_env.obstacles.kernels import nearest_obstacle
-from formation_env.online.constants import BLENDS, REACTIVE
-from formation_env.online.kernels import apply_change, clearance_of, reactive_plan
+from formation_env.obstacles.constants import PROXIMITY_RANGE
+from formation_env.obstacles.kernels import nearest_k_into, nearest_obstacle, ray_distance
+from formation_env.online.constants import AGENT, BLENDS, REACTIVE
+from formation_env.online.kernels import apply_change, clearance_of, reactive_plan, second_order
 from formation_env.planning.kernels import path_pose, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
 from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
@@ -110,6 +113,14 @@ class StepConfig(NamedTuple):
     inv_err_scale: np.ndarray  # (6,) q_err
     inv_qdot_scale: np.ndarray  # (6,) q_des_dot
     noise_std: np.ndarray  # (5,) sensor noise std [x, y, psi, u, w]
+    w_deviation: float  # reward weight of the references' change (|o| + l) (RewardWeights.deviation)
+    w_proximity: float  # reward weight of a robot's closeness to an obstacle (RewardWeights.proximity)
+    point_speed: float  # [m/s] the control layer's point velocity at |a| = 1
+    obs_extra: int  # offset of the obstacle observation block (-1: none)
+    obs_k: int  # the K nearest obstacles in it
+    obs_lidar: int  # lidar rays in it
+    lidar_range: float  # [m]
+    lidar_angles: np.ndarray  # (obs_lidar,) ray angles from the heading [rad]
 
 
 class Robots(NamedTuple):
@@ -251,7 +262,7 @@ class _Work(NamedTuple):
 #: each record's array fields: (dtype, ndim); the other fields are float or int scalars
 _ARRAYS = {
     StepConfig: dict.fromkeys(("residual_scale", "inv_v_max", "inv_acc_scale", "inv_err_scale",
-                               "inv_qdot_scale", "noise_std"), ("float64", 1)),
+                               "inv_qdot_scale", "noise_std", "lidar_angles"), ("float64", 1)),
     Robots: {"state": ("float64", 3), "trig": ("float64", 3), "steps": ("int64", 1),
              "ref_max": ("float64", 3), "delta": ("float64", 3), "coef": ("float64", 3),
              "a": ("float64", 2), "limits": ("float64", 1), "seeds": ("uint64", 1),
@@ -278,7 +289,8 @@ _ARRAYS = {
               **dict.fromkeys(("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "effort"),
                               ("float64", 1))},
 }
-_INTS = {"max_cycles", "layer", "control", "base", "substeps", "noise", "kind", "planner", "samples_ahead"}
+_INTS = {"max_cycles", "layer", "control", "base", "substeps", "noise", "kind", "planner", "samples_ahead",
+         "obs_extra", "obs_k", "obs_lidar"}
 
 
 def checked(record: NamedTuple) -> NamedTuple:
@@ -375,14 +387,20 @@ def _put(obs, n, i, k, value, clip):  # pragma: no cover - compiled
 
 
 @inline
-def _apply_action(lo, hi, action, cfg, robots, sig):  # pragma: no cover - compiled
+def _apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # pragma: no cover - compiled
     """Payload events due (theta and coef, before the integration, as
     BatchSimulator.apply_events does), then v_ref from the normalised actions: clipped to
-    [-1, 1], scaled (or added to v_ref_base: residual), clipped to +-ref_max."""
+    [-1, 1], scaled (or added to v_ref_base: residual; v_ref_base itself: planning, whose
+    actions the on-line stage reads), clipped to +-ref_max. The control layer: the actions
+    are the robots' point velocities, K_r^-1 (eq. 2) makes them v_d, and the compensator
+    v_ref, now (with the last measured v)."""
     steps, ref_max, theta, coef = robots.steps, robots.ref_max, robots.theta, robots.coef
     payload_at, payload_factor = robots.payload_at, robots.payload_factor
     v_base, v_ref, prev_a = sig.v_ref_base, sig.v_ref, sig.prev_action
     residual, scale = cfg.base != 0, cfg.residual_scale
+    planning, control_layer = cfg.layer == PLANNING, cfg.layer == CONTROL
+    if control_layer:
+        _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
     for n in range(lo, hi):
         if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
             f = payload_factor[n]
@@ -390,15 +408,46 @@ def _apply_action(lo, hi, action, cfg, robots, sig):  # pragma: no cover - compi
                 for j in PAYLOAD_THETA:
                     theta[n, i, j] *= f
                 coefficients_row(theta[n, i], coef[n, i])
+        if control_layer:
+            continue  # (v_ref written by _control_layer_action)
         for i in range(3):
             for j in range(2):
                 u = min(max(action[n, i, j], -1.0), 1.0)
-                if residual:
+                if planning:
+                    r = v_base[n, i, j]
+                elif residual:
                     r = v_base[n, i, j] + u * scale[j]
                 else:
                     r = u * ref_max[n, i, j]
                 v_ref[n, i, j] = min(max(r, -ref_max[n, i, j]), ref_max[n, i, j])
                 prev_a[n, i, j] = u
+
+
+@inline
+def _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # pragma: no cover - compiled
+    """The ``control`` action layer: v_d = K_r^-1 of each robot's point velocity
+    a * point_speed in its own frame (u = forward, w = left / a), v_d_dot by the backward
+    difference, then the compensator (eqs. 9-10, theta^ adapted) into v_ref_base and
+    v_ref (clipped to +-ref_max). The measured v is the last observation's."""
+    ref_max, a_poi = robots.ref_max, robots.a
+    v_base, v_ref, prev_a, vel = sig.v_ref_base, sig.v_ref, sig.prev_action, sig.velocity
+    v_d, v_d_dot, speed, dt = sig.v_d, sig.v_d_dot, cfg.point_speed, cfg.dt
+    prev_vd, rate_clip = ctrl.prev_v_d, ctrl.rate_clip
+    kind, theta, bounds, adapt, gains = comp
+    sat = np.empty((3, 2))
+    decay = leak_factors(adapt, dt)
+    for n in range(lo, hi):
+        for i in range(3):
+            fwd = min(max(action[n, i, 0], -1.0), 1.0)
+            left = min(max(action[n, i, 1], -1.0), 1.0)
+            prev_a[n, i, 0], prev_a[n, i, 1] = fwd, left
+            v_d[n, i, 0], v_d[n, i, 1] = fwd * speed, left * speed / a_poi[n, i]
+        differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
+        saturation(v_d[n], vel[n], gains, sat)
+        compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat, dt, v_base[n], decay)
+        for i in range(3):
+            for j in range(2):
+                v_ref[n, i, j] = min(max(v_base[n, i, j], -ref_max[n, i, j]), ref_max[n, i, j])
 
 
 @inline
@@ -506,7 +555,11 @@ def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pra
     (:func:`formation_env.online.kernels.reactive_plan`; after a reset: the state's
     change, zero, without a new choice). Nothing for formations without obstacles."""
     circles, segments, counts, state = world.circles, world.segments, world.counts, world.state
-    reactive, region, column = world.planner == REACTIVE, world.region, world.column
+    reactive, agent = world.planner == REACTIVE, world.planner == AGENT
+    region, column = world.region, world.column
+    prev_a, offset_max, omega = sig.prev_action, world.offset_max, world.omega
+    offset_rate, offset_acc, blend_rate, blend_acc = world.offset_rate, world.offset_acc, world.blend_rate, \
+        world.blend_acc
     p = (world.offset_max, world.offset_step, world.sample_period, world.samples_ahead, world.margin,
          world.radius, world.omega, world.offset_rate, world.offset_acc, world.blend_rate, world.blend_acc,
          world.w_blend, world.w_offset, world.w_change)
@@ -517,11 +570,20 @@ def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pra
             np.empty((BLENDS, ahead)), np.empty(6), np.empty(6), np.empty((1, 6)), np.empty((1, 6)))
     for n in range(lo, hi):
         in_region[n - lo] = False
-        if not (stepping or active[n]) or counts[n, 0] + counts[n, 1] == 0:
+        if not (stepping or active[n]) or (counts[n, 0] + counts[n, 1] == 0 and not agent):
             continue
         circ, seg = circles[n, :counts[n, 0]], segments[n, :counts[n, 1]]
         in_region[n - lo] = nearest_obstacle(q_des[n, 0], q_des[n, 1], circ, seg)[0] < region
-        if reactive:
+        if agent:  # the planning layer: the robots' mean action sets the targets
+            st = state[n]
+            if stepping:
+                o_t = (prev_a[n, 0, 0] + prev_a[n, 1, 0] + prev_a[n, 2, 0]) / 3.0 * offset_max
+                l_t = min(max((prev_a[n, 0, 1] + prev_a[n, 1, 1] + prev_a[n, 2, 1]) / 3.0, 0.0), 1.0)
+                st[0], st[2] = second_order(st[0], st[2], o_t, omega, offset_rate, offset_acc, dt,
+                                            -offset_max, offset_max)
+                st[1], st[3] = second_order(st[1], st[3], l_t, omega, blend_rate, blend_acc, dt, 0.0, 1.0)
+            apply_change(q_des[n], q_des_dot[n], st[0], st[2], st[1], st[3], column)
+        elif reactive:
             if stepping:
                 reactive_plan(n, steps[n] * dt, dt, plans, circ, seg, p, column, state[n], q_des[n],
                               q_des_dot[n], work)
@@ -538,12 +600,17 @@ def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no
     v_d, v_d_dot, v_err = sig.v_d, sig.v_d_dot, sig.v_err
     kappa, sat, rate_clip, prev_vd = ctrl
     a, dt, control, cpsi, spsi, q_trig = robots.a, cfg.dt, cfg.control != 0, w.cpsi, w.spsi, w.q_trig
+    agent_control = cfg.layer == CONTROL  # v_d is the agent's (set in _apply_action)
     q_dot_ref = np.empty(6)
     for n in range(lo, hi):
         if not (stepping or active[n]):
             continue
         formation_error(q_des[n], q[n], q_err[n])
-        if control:
+        if agent_control:
+            for i in range(3):
+                for j in range(2):
+                    v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
+        elif control:
             k = n - lo
             control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
             robot_velocities(q[n], (q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3]), q_dot_ref,
@@ -574,7 +641,7 @@ def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover -
 def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no cover - compiled
     """The observation rows at the offsets of :data:`formation_env.envs.constants.OBS_FIELDS`
     (the layout: :mod:`formation_env.envs.observation`)."""
-    clip, control, base = cfg.obs_clip, cfg.control != 0, cfg.base != 0
+    clip, control, base = cfg.obs_clip, cfg.control != 0, cfg.base != 0 or cfg.layer == CONTROL
     inv_v_max, inv_acc = cfg.inv_v_max, cfg.inv_acc_scale
     inv_err, inv_qdot = cfg.inv_err_scale, cfg.inv_qdot_scale
     q_des, q_err, q_des_dot, pose, vel = sig.q_des, sig.q_err, sig.q_des_dot, sig.pose, sig.velocity
@@ -614,6 +681,50 @@ def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no 
 
 
 @inline
+def _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w):  # pragma: no cover - compiled
+    """The obstacle block of the observation (at cfg.obs_extra; the layout:
+    :func:`formation_env.envs.observation.extra_fields`): the centroid's error in the path
+    frame [along, left] and the planner's change (o / offset_max, l), then per robot the
+    K nearest obstacles (closest point in its frame / the formation's size, distance / size,
+    mask) and the lidar (distance / range), from its measured pose."""
+    base, k_max, rays, clip = cfg.obs_extra, cfg.obs_k, cfg.obs_lidar, cfg.obs_clip
+    rng, angles = cfg.lidar_range, cfg.lidar_angles
+    circles, segments, counts, state, offset_max = world.circles, world.segments, world.counts, world.state, \
+        world.offset_max
+    has_world = counts.shape[0] != 0
+    q_err, q_des, pose, c_plan, s_plan = sig.q_err, sig.q_des, sig.pose, w.c_des, w.s_des
+    rel, dist, mask = np.empty((k_max, 2)), np.empty(k_max), np.empty(k_max, np.bool_)
+    for n in range(lo, hi):
+        if not (stepping or active[n]):
+            continue
+        k = n - lo
+        c, s = c_plan[k], s_plan[k]  # path direction (sin psi, cos psi) = (s, c); left (-c, s)
+        along, left = q_err[n, 0] * s + q_err[n, 1] * c, -q_err[n, 0] * c + q_err[n, 1] * s
+        size = max(q_des[n, 3], q_des[n, 4])
+        inv = 1.0 / size
+        nc, ns = (counts[n, 0], counts[n, 1]) if has_world else (0, 0)
+        circ, seg = circles[n, :nc], segments[n, :ns]
+        o, lam = (state[n, 0] / offset_max, state[n, 1]) if has_world else (0.0, 0.0)
+        for i in range(3):
+            _put(obs, n, i, base, along, clip)
+            _put(obs, n, i, base + 1, left, clip)
+            obs[n, i, base + 2], obs[n, i, base + 3] = o, lam
+            j = base + 4
+            if k_max > 0:
+                nearest_k_into(pose[n, i, 0], pose[n, i, 1], pose[n, i, 2], circ, seg, rel, dist, mask)
+                for m in range(k_max):
+                    _put(obs, n, i, j, rel[m, 0] * inv, clip)
+                    _put(obs, n, i, j + 1, rel[m, 1] * inv, clip)
+                    _put(obs, n, i, j + 2, dist[m] * inv, clip)
+                    obs[n, i, j + 3] = 1.0 if mask[m] else 0.0
+                    j += 4
+            for r in range(rays):
+                phi = pose[n, i, 2] + angles[r]
+                obs[n, i, j + r] = ray_distance(pose[n, i, 0], pose[n, i, 1], math.cos(phi), math.sin(phi),
+                                                circ, seg, rng) / rng
+
+
+@inline
 def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover - compiled
     """After a step: reward (RewardWeights), episode end (collision with a robot or an
     obstacle, divergence, truncation) and the running indexes (the World's too)."""
@@ -623,6 +734,7 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
     collision_d, divergence = cfg.collision, cfg.divergence
     w_pose, w_shape, w_velocity, w_effort, w_failure = (cfg.w_pose, cfg.w_shape, cfg.w_velocity, cfg.w_effort,
                                                         cfg.w_failure)
+    w_deviation, w_proximity, inv_proximity = cfg.w_deviation, cfg.w_proximity, 1.0 / PROXIMITY_RANGE
     reward, terminated_out, truncated, collided, diverged_out = (out.reward, out.terminated, out.truncated,
                                                                  out.collision, out.diverged)
     degen, iae_p, iae_s, itae_p, itae_s = out.degenerate, out.iae_p, out.iae_s, out.itae_p, out.itae_s
@@ -667,8 +779,14 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
         collided[n] = collision
         diverged_out[n] = diverged
         effort = 0.0
+        change = 0.0  # the references' change by an on-line planner: |o| [m] + l
+        near = counts.shape[0] != 0 and counts[n, 0] + counts[n, 1] != 0
+        if counts.shape[0] != 0:
+            change = abs(plan_state[n, 0]) + plan_state[n, 1]
         for i in range(3):
-            cost = w_pose * e_p + w_shape * e_s
+            cost = w_pose * e_p + w_shape * e_s + w_deviation * change
+            if near:  # the robot's own closeness to an obstacle, 0 beyond PROXIMITY_RANGE
+                cost += w_proximity * max(0.0, 1.0 - clearance[n, i] * inv_proximity)
             cost += w_effort * (prev_a[n, i, 0] ** 2 + prev_a[n, i, 1] ** 2)
             if control:
                 cost += w_velocity * norm2(v_err[n, i, 0], v_err[n, i, 1])
@@ -725,7 +843,7 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     w = _Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
               np.empty(m), np.zeros(m, np.bool_))
     if stepping:  # the caller has checked that every action is finite
-        _apply_action(lo, hi, action, cfg, robots, sig)
+        _apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
         _integrate(lo, hi, cfg, robots, sig)
     _measure(lo, hi, stepping, active, cfg, robots, sig, out, w)
     code = _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w)
@@ -734,6 +852,8 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w)
     _compensate(lo, hi, stepping, active, cfg, comp, sig)
     _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w)
+    if cfg.obs_extra >= 0:
+        _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w)
     if stepping:
         _reward_done(lo, hi, cfg, robots, sig, out, world, w)
     return code

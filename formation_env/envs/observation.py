@@ -21,8 +21,8 @@ import numpy as np
 from formation_env.envs import constants
 from formation_env.envs.action_layers import ACTION_LAYERS
 
-__all__ = ["FIELDS", "HISTORY_FIELDS", "ObsField", "fields", "frame_dim", "history_fields", "history_index",
-           "obs_dim", "table"]
+__all__ = ["DEFAULT_LIDAR_RAYS", "DEFAULT_OBSTACLE_OBS", "FIELDS", "HISTORY_FIELDS", "ObsField",
+           "extra_fields", "fields", "frame_dim", "history_fields", "history_index", "obs_dim", "table"]
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,41 @@ def history_index(layer: str) -> np.ndarray:
                     dtype=np.int64)
 
 
-def obs_dim(layer: str, obs_history: int = 0) -> int:
-    """Entries per robot of ``layer``'s observation with ``obs_history`` past steps."""
-    return frame_dim(layer) + obs_history * history_index(layer).size
+def obs_dim(layer: str, obs_history: int = 0, obstacle_obs: int = 0, lidar_rays: int = 0) -> int:
+    """Entries per robot of ``layer``'s observation with ``obs_history`` past steps and the
+    obstacle block of :func:`extra_fields` (none when both counts are 0)."""
+    extra = sum(f.size for f in extra_fields(layer, obstacle_obs, lidar_rays))
+    return frame_dim(layer) + extra + obs_history * history_index(layer).size
+
+
+#: The K nearest obstacles and the lidar rays observed by default (``obstacle_obs=None``,
+#: ``lidar_rays=None``): 4 and 16 at the layers that steer the formation around obstacles
+#: (planning, control), none at the others (their observation is as before: the on-line
+#: planner, if any, does the avoiding). The lidar because a wall's nearest point says where
+#: the wall is, not where its opening is.
+DEFAULT_OBSTACLE_OBS = {"planning": 4, "control": 4}
+DEFAULT_LIDAR_RAYS = {"planning": 16, "control": 16}
+
+
+def extra_fields(layer: str, obstacle_obs: int, lidar_rays: int) -> tuple[ObsField, ...]:
+    """The obstacle block after ``layer``'s fields (empty when obstacle_obs = lidar_rays = 0):
+    the formation's centroid error in the path frame, the on-line planner's change, then
+    per robot its K = obstacle_obs nearest obstacles and lidar_rays ranges, from its
+    measured pose (its frame: x forward, y left). Distances scaled by the formation's size
+    max(pFd, qFd) (so a policy sees the obstacles relative to the formation it steers); the
+    lidar by its range."""
+    if not obstacle_obs and not lidar_rays:
+        return ()
+    k = frame_dim(layer)
+    rows = [("path_error", 2, "centroid error q_des - q [along the path, left of it]", "m"),
+            ("planner_change", 2, "the references' change: lateral offset o / offset_max, blend l", "-"),
+            ("obstacles", 4 * obstacle_obs, "K nearest obstacles, nearest first: closest point [x, y] in the "
+             "robot's frame, distance, mask (1: a slot holds one)", "/ max(pFd, qFd), mask -"),
+            ("lidar", lidar_rays, "ranges along psi + 2 pi j / L (ReactivePlanner's lidar_range cap)",
+             "/ lidar_range")]
+    out = []
+    for name, size, quantity, scaling in rows:
+        if size:
+            out.append(ObsField(name, k, size, "extra", quantity, scaling, name != "lidar"))
+            k += size
+    return tuple(out)

@@ -324,6 +324,9 @@ SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType(
         "gap": Scenario("gap", scene="gap"),
         "obstacle_field": Scenario("obstacle_field", scene="obstacle_field"),
         "paper_obstacles": Scenario("paper_obstacles", scene="paper_obstacles"),
+        # Training for agents that steer around obstacles: a corridor, a gap or a field per
+        # episode (the benchmark's seeds 10**6 + k stay unseen).
+        "train_obstacles": Scenario("train_obstacles", scene="mixed"),
     }
 )
 

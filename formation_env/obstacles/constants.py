@@ -21,3 +21,6 @@ ROBOT_RADIUS = 0.15
 #: from its singularity at betaF = 0). A convex blend of the two is always a triangle.
 NOMINAL_SHAPE = (1.0, 1.0, 1.0471975511965976)  # pi / 3
 COLUMN_SHAPE = (0.6, 1.2, 0.2)
+#: [m] a robot's footprint closer than this to an obstacle costs reward
+#: (RewardWeights.proximity), linearly from 0 here to the full weight at contact.
+PROXIMITY_RANGE = 0.5

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from formation_env._jit import inline, jit
 from formation_env.obstacles.constants import CIRCLE, NO_OBSTACLE, PARALLEL, SEGMENT
 
@@ -132,32 +130,40 @@ def lidar_batch(poses, angles, max_range, circles, segments, out):  # pragma: no
                                      segments, max_range)
 
 
+@inline
+def nearest_k_into(px, py, psi, circles, segments, rel, dist, mask):  # pragma: no cover - compiled
+    """The K = dist.shape[0] obstacles nearest to a robot at (px, py) heading psi, nearest
+    first (ties: the earlier row, circles before walls): rel (K, 2) their closest points in
+    the robot's frame (x forward, y left), dist (K,) their distances, mask (K,) True where
+    a slot holds one (fewer than K obstacles: zeros, False). Insertion into the K slots:
+    no allocation (the env step calls it per robot and step)."""
+    k_max = dist.shape[0]
+    filled = 0
+    c, s_ = math.cos(psi), math.sin(psi)
+    total = circles.shape[0] + segments.shape[0]
+    for i in range(total):
+        if i < circles.shape[0]:
+            d, nx, ny = circle_distance(px, py, circles[i, 0], circles[i, 1], circles[i, 2])
+        else:
+            w = segments[i - circles.shape[0]]
+            d, nx, ny = segment_distance(px, py, w[0], w[1], w[2], w[3])
+        if filled == k_max and d >= dist[k_max - 1]:
+            continue
+        j = min(filled, k_max - 1)  # the slot it takes, moving farther ones back
+        while j > 0 and dist[j - 1] > d:
+            dist[j], rel[j, 0], rel[j, 1] = dist[j - 1], rel[j - 1, 0], rel[j - 1, 1]
+            j -= 1
+        wx, wy = -d * nx, -d * ny  # the closest point p - d n, relative to p
+        dist[j], rel[j, 0], rel[j, 1] = d, c * wx + s_ * wy, -s_ * wx + c * wy
+        filled = min(filled + 1, k_max)
+    for k in range(k_max):
+        mask[k] = k < filled
+        if k >= filled:
+            rel[k, 0], rel[k, 1], dist[k] = 0.0, 0.0, 0.0
+
+
 @jit
 def nearest_k_batch(poses, circles, segments, rel, dist, mask):  # pragma: no cover - compiled
-    """The K = rel.shape[1] nearest obstacles of each pose (P, 3), nearest first: rel (P, K, 2)
-    their closest points in the robot's frame (x forward), dist (P, K) their distances,
-    mask (P, K) True where a slot holds one (fewer than K obstacles: zeros, False)."""
-    k_max = rel.shape[1]
-    total = circles.shape[0] + segments.shape[0]
-    ds = np.empty(total)
-    cx = np.empty(total)
-    cy = np.empty(total)
+    """:func:`nearest_k_into` for each pose (P, 3): rel (P, K, 2), dist (P, K), mask (P, K)."""
     for p in range(poses.shape[0]):
-        px, py, psi = poses[p, 0], poses[p, 1], poses[p, 2]
-        for i in range(total):
-            if i < circles.shape[0]:
-                d, nx, ny = circle_distance(px, py, circles[i, 0], circles[i, 1], circles[i, 2])
-            else:
-                s = segments[i - circles.shape[0]]
-                d, nx, ny = segment_distance(px, py, s[0], s[1], s[2], s[3])
-            ds[i], cx[i], cy[i] = d, px - d * nx, py - d * ny  # the obstacle's closest point
-        order = np.argsort(ds, kind="mergesort")  # stable: ties keep the rows' order
-        c, s_ = math.cos(psi), math.sin(psi)
-        for k in range(k_max):
-            if k < total:
-                i = order[k]
-                wx, wy = cx[i] - px, cy[i] - py
-                rel[p, k, 0], rel[p, k, 1] = c * wx + s_ * wy, -s_ * wx + c * wy
-                dist[p, k], mask[p, k] = ds[i], True
-            else:
-                rel[p, k, 0], rel[p, k, 1], dist[p, k], mask[p, k] = 0.0, 0.0, 0.0, False
+        nearest_k_into(poses[p, 0], poses[p, 1], poses[p, 2], circles, segments, rel[p], dist[p], mask[p])

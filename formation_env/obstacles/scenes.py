@@ -62,7 +62,9 @@ from formation_env.validation import config_real
 __all__ = [
     "BLEND_STEPS",
     "CLEARANCE_MARGIN",
+    "MIXED",
     "SCENES",
+    "SUITE",
     "SCENE_DURATIONS",
     "SCENE_STEP",
     "SPEED_RANGE",
@@ -74,6 +76,7 @@ __all__ = [
     "corridor_scene",
     "fitting_blend",
     "gap_scene",
+    "mixed_scene",
     "obstacle_field_scene",
     "paper_obstacles_scene",
 ]
@@ -457,11 +460,41 @@ def paper_obstacles_scene(seeds: np.ndarray, episodes: np.ndarray, dt: float) ->
     return Scene(plan, one.obstacles * n, paper_schedule(n))
 
 
+#: The random scenes a training scenario mixes (``mixed``), and the ones the obstacle
+#: benchmark runs (the paper's too).
+MIXED = ("corridor", "gap", "obstacle_field")
+SUITE = (*MIXED, "paper_obstacles")
+#: rng step tag of the mixed scene's choice (apart from SCENE_STEP: the chosen scene's own
+#: draws are the same as when it is asked for alone)
+MIXED_STEP = 0x6D697864
+
+
+def mixed_scene(seeds: np.ndarray, episodes: np.ndarray, dt: float) -> Scene:
+    """Each formation's episode is one of :data:`MIXED`, chosen uniformly from its own
+    (seed, episode) (so the batch size does not matter), then drawn as that scene alone
+    (formation k's corridor is the one ``corridor`` gives it). For training agents that
+    steer around obstacles: the benchmark's scenes' seeds (10**6 + k) stay unseen."""
+    seeds_arr = _seeds(seeds, None)
+    episodes_arr = _episodes(episodes, seeds_arr.size)
+    config_real(dt, "dt", low=0.0, strict=True)
+    u = uniform(seeds_arr, episodes_arr, MIXED_STEP, STREAM_RESET, 1)[:, 0]
+    kind = np.minimum((u * len(MIXED)).astype(np.int64), len(MIXED) - 1)
+    parts = [(idx, SCENES[name](seeds_arr[idx], episodes_arr[idx], dt))
+             for j, name in enumerate(MIXED) if (idx := np.flatnonzero(kind == j)).size]
+    order = np.argsort(np.concatenate([idx for idx, _ in parts]), kind="stable")
+    plan = FormationPlan.concatenate([sc.plan for _, sc in parts]).select(order)
+    schedule = FormationPlan.concatenate([FormationPlan(sc.plan.path, sc.schedule, sc.plan.family)
+                                          for _, sc in parts]).shape.select(order)
+    obstacles = [o for _, sc in parts for o in sc.obstacles]
+    return Scene(plan, tuple(obstacles[i] for i in order), schedule)
+
+
 SCENES: Mapping[str, SceneFactory] = MappingProxyType({
     "corridor": corridor_scene,
     "gap": gap_scene,
     "obstacle_field": obstacle_field_scene,
     "paper_obstacles": paper_obstacles_scene,
+    "mixed": mixed_scene,
 })
 #: Episode length [s] of each scene (the plan is >= 3 m past its obstacles by then at the
 #: slowest speed; the paper's run is 60 s).
@@ -470,4 +503,5 @@ SCENE_DURATIONS: Mapping[str, float] = MappingProxyType({
     "gap": 60.0,
     "obstacle_field": 70.0,
     "paper_obstacles": PAPER_DURATION,
+    "mixed": 80.0,  # the longest of MIXED's
 })

@@ -6,6 +6,10 @@ share (plain numbers: both sides import this, neither imports the other for it).
 #: into the plan at reset); REACTIVE: the rule-based planner of
 #: :func:`formation_env.online.kernels.reactive_plan` runs every step.
 NO_PLANNER, REACTIVE = 0, 1
+#: The ``planning`` action layer: the agent's actions are the targets (the mean over the
+#: three robots of a[0] * offset_max and clip(a[1], 0, 1)), followed as the reactive
+#: planner's are.
+AGENT = 2
 #: World.state columns: lateral offset o [m] of the desired centroid (left of the path
 #: positive), blend l in [0, 1] from the plan's shape to the column, and their rates
 #: [m/s, 1/s] (the step adds them to q_des_dot: the control layer uses the derivatives).
