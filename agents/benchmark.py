@@ -3,6 +3,8 @@
     formation-env benchmark [--policy NAME=PATH ...] [--algo A --layer L ...] [--no-shipped]
                             [--scenario NAME ...] [--seeds 20] [--out out/benchmark] [--json FILE]
                             [--quick] [--no-figures]
+    formation-env benchmark --suite obstacles [--policy NAME=PATH ...] [--scenario NAME ...] [--seeds 20]
+                            [--out DIR] [--json FILE] [--no-shipped]   (agents/obstacle_suite.py)
     formation-env evaluate POLICY [--algo A --layer L ...] [--scenario NAME ...] [--seeds 20]
                            [--seed0 S] [--json FILE] [--plot] [--out out/evaluate]
 
@@ -74,6 +76,8 @@ LEARNED = {"learned_replace": POLICY_DIR / "ppo_compensation.zip",
            "learned_residual": POLICY_DIR / "ppo_residual.zip",
            "learned_replace_history": POLICY_DIR / "ppo_compensation_history.zip",
            "learned_residual_history": POLICY_DIR / "ppo_residual_history.zip"}
+#: the shipped agents of the obstacle suite (benchmark --suite obstacles)
+LEARNED_PLANNING = {"learned_planning": POLICY_DIR / "ppo_planning.zip"}
 SCENARIOS = ("paper", "test_theta", "test_payload", "test_noise", "test_trajectories", "test_robots")
 SUITES = ("compensation", "obstacles")
 #: the scenarios whose first episode (formation 0, the first test seed) is recorded
@@ -330,15 +334,20 @@ def _main_obstacles(args: argparse.Namespace) -> int:
     if wrong:
         raise UsageError(f"--scenario {wrong[0]}: not an obstacle scenario; --suite obstacles runs "
                          f"{', '.join(OBSTACLE_SUITE)}")
-    if args.no_shipped or args.no_figures or args.noise_method != DEFAULT_NOISE_METHOD:
-        raise UsageError("--no-shipped, --no-figures and --noise-method are for --suite compensation (the "
-                         "obstacle suite ships no learned policy, draws no figure and has no sensor noise)")
+    if args.no_figures or args.noise_method != DEFAULT_NOISE_METHOD:
+        raise UsageError("--no-figures and --noise-method are for --suite compensation (the obstacle suite "
+                         "draws no figure and its scenes have no sensor noise)")
     policies = parse_policies(getattr(args, "policy", []))
+    taken = sorted(set(policies) & set(LEARNED_PLANNING))
+    if taken:
+        raise UsageError(f"--policy {taken[0]}: a shipped method of the obstacle suite; choose another name")
     check_output_dir(args.out, "--out")
     if args.json:
         check_output_file(args.json, "--json")
     given = _policy_spec(args)
     methods = {p: planner_method(p) for p in ONLINE_PLANNERS}
+    if not args.no_shipped:
+        methods.update({name: load_method(str(path), name) for name, path in LEARNED_PLANNING.items()})
     methods.update({name: load_method(str(path), name, given) for name, path in policies.items()})
     default = OBSTACLE_SUITE[:2] if args.quick else OBSTACLE_SUITE
     scenarios = tuple(dict.fromkeys(getattr(args, "scenario", default)))

@@ -6,8 +6,9 @@
 Methods: the analytical on-line planners ``none``, ``scheduled`` and ``reactive``
 (:data:`formation_env.online.ONLINE_PLANNERS`), each over the paper's control layer and
 adaptive compensation (the residual layer with a zero residual: the same v_ref as the
-paper's controller); ``--policy NAME=PATH`` adds any policy zip with its sidecar (e.g. an
-agent at the ``planning`` layer). Scenarios :data:`SUITE` (``corridor``, ``gap``,
+paper's controller); the shipped ``learned_planning`` (PPO at the ``planning`` layer,
+``agents/configs/ppo_planning.json``; ``--no-shipped`` leaves it out); ``--policy
+NAME=PATH`` adds any policy zip with its sidecar. Scenarios :data:`SUITE` (``corridor``, ``gap``,
 ``obstacle_field``, ``paper_obstacles``), seeds 10**6 + k as the main benchmark.
 
 Per run: ``success`` (the episode reached its end without a collision or divergence, and

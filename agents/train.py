@@ -1,4 +1,5 @@
-"""Train a learned compensation layer with Stable-Baselines3.
+"""Train a learned compensation layer (or an agent at the planning or control layer) with
+Stable-Baselines3.
 
     formation-env train --algo ppo --layer residual [--timesteps N] [--seed S] [--out DIR]
                         [--config FILE.json] [--num-envs N] [--eval-every N] [--scenario NAME]

@@ -160,3 +160,20 @@ def test_the_noise_method_is_an_evaluation_setting_for_every_method():
     with pytest.raises(ConfigError, match="noise_method"):
         TrainConfig(noise_method="polar").validated()
     assert TrainConfig().env_kwargs()["noise_method"] == "ziggurat"
+
+
+def test_the_shipped_planning_agent_loads_acts_and_is_deterministic():
+    from agents.benchmark import LEARNED_PLANNING
+    from agents.obstacle_suite import obstacle_rollout
+    from formation_env.envs.observation import DEFAULT_LIDAR_RAYS, DEFAULT_OBSTACLE_OBS
+
+    path = LEARNED_PLANNING["learned_planning"]
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["command"].startswith("formation-env train --config agents/configs/ppo_planning.json")
+    assert meta["config"]["layer"] == "planning" and meta["config"]["scenario"] == "train_obstacles"
+    method = load_method(str(path), "learned_planning")
+    dim = obs_dim("planning", 0, DEFAULT_OBSTACLE_OBS["planning"], DEFAULT_LIDAR_RAYS["planning"])
+    assert method.act(np.zeros((6, dim), np.float32)).shape == (6, 2)
+    a = obstacle_rollout(method, "gap", num_seeds=2)
+    b = obstacle_rollout(method, "gap", num_seeds=2)
+    np.testing.assert_array_equal(a["deviation_P"], b["deviation_P"])

@@ -66,6 +66,25 @@ def test_scheduled_on_paper_obstacles_is_the_paper_run_and_passes_them():
     assert core.obstacles[0].num_obstacles > 0
 
 
+def test_scheduled_on_paper_obstacles_without_its_obstacles_is_the_paper_run_to_the_reward():
+    from formation_env.envs.scenarios import Scenario
+    from formation_env.obstacles import Obstacles
+    from formation_env.obstacles.scenes import SCENES, Scene
+
+    def removed(seeds, episodes, dt):
+        scene = SCENES["paper_obstacles"](seeds, episodes, dt)
+        return Scene(scene.plan, tuple(Obstacles() for _ in scene.obstacles), scene.schedule)
+
+    paper = FormationCore(1, scenario="paper", action_layer="residual")
+    paper.reset(seed=0)
+    core = FormationCore(1, scenario=Scenario("no_obstacles", scene=removed, duration=60.0),
+                         action_layer="residual", online_planner="scheduled")
+    core.reset(seed=0)
+    a, b = run(paper, record=True), run(core, record=True)
+    for name in ("q", "q_des", "q_des_dot", "v_ref", "reward"):
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-9, err_msg=name)
+
+
 def test_without_the_schedule_the_paper_obstacles_are_hit():
     core = FormationCore(1, scenario="paper_obstacles", action_layer="residual", online_planner="none")
     core.reset(seed=0)
@@ -309,3 +328,43 @@ def test_the_mixed_training_scene_is_its_parts_formation_by_formation():
         else:
             raise AssertionError(f"formation {k}'s scene is none of {MIXED}")
     assert kinds == set(MIXED)
+
+
+# ---------------------------------------------------------------- the obstacle suite
+def test_wilson_interval_matches_the_closed_form_tables():
+    from agents.stats import wilson_ci95
+
+    assert wilson_ci95(0, 20) == pytest.approx((0.0, 0.1611), abs=1e-4)
+    assert wilson_ci95(20, 20) == pytest.approx((0.8389, 1.0), abs=1e-4)
+    assert wilson_ci95(10, 20) == pytest.approx((0.2993, 0.7007), abs=1e-4)
+    with pytest.raises(ValueError):
+        wilson_ci95(3, 2)
+
+
+def test_benchmark_suite_obstacles_writes_its_table_and_json(tmp_path):
+    import json
+
+    from agents.benchmark import main
+
+    assert main(["--suite", "obstacles", "--scenario", "gap", "--seeds", "2", "--no-shipped", "--out",
+                 str(tmp_path), "--json", str(tmp_path / "o.json")]) == 0
+    data = json.loads((tmp_path / "o.json").read_text())
+    rows = {r["method"]: r for r in data["results"]}
+    assert set(rows) == {"none", "scheduled", "reactive"} and data["suite"] == "obstacles"
+    assert rows["reactive"]["success"]["rate"] == 1.0 and rows["reactive"]["collision"]["rate"] == 0.0
+    assert rows["none"]["collision"]["rate"] == 1.0
+    assert "| gap | reactive | 100% [" in (tmp_path / "benchmark_obstacles.md").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--suite", "obstacles", "--scenario", "paper"], "--scenario paper: not an obstacle scenario"),
+    (["--scenario", "gap"], "--scenario gap: an obstacle scenario; run it with --suite obstacles"),
+    (["--suite", "obstacles", "--no-figures"], "--no-figures and --noise-method are for --suite"),
+])
+def test_benchmark_suite_usage_errors(argv, message, tmp_path):
+    from agents.benchmark import main
+    from formation_env.cli import UsageError
+
+    with pytest.raises(UsageError, match=message.replace("(", r"\(")):
+        main([*argv, "--out", str(tmp_path / "o")])
+    assert not (tmp_path / "o").exists()
