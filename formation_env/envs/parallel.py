@@ -70,17 +70,23 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     scenario's random offsets; robot parameters randomised per the scenario.
 
     ## Episode End
-    Termination: two robots closer than ``collision_distance`` (0.3 m), or the formation
+    Termination: two robots closer than ``collision_distance`` (0.3 m), a robot's
+    footprint (0.15 m) touching an obstacle (obstacle scenarios), or the formation
     error ||e_P|| + ||e_S|| above ``divergence_error`` (5), or a degenerate (collinear)
-    formation, or a non-finite state. Truncation: ``max_cycles`` steps (default 600 = the
-    paper's 60 s).
+    formation, or a non-finite state. With obstacles, every step's infos hold each
+    agent's ``constraint_values`` (its footprint radius minus its distance to the nearest
+    obstacle, <= 0 satisfied) and ``constraint_violation``, as safe-control-gym's.
+    Truncation: ``max_cycles`` steps (default 600 = the paper's 60 s; the scenario's
+    duration / dt).
 
     ## Arguments
     ``parallel_env(scenario="paper", action_layer="velocity", max_cycles=None,
     render_mode=None, **kwargs)``; scenarios: see :data:`formation_env.envs.scenarios.SCENARIOS`
     (also ``reset(options={"scenario": name})``); kwargs go to
     :class:`formation_env.envs.core.FormationCore` (robot, dt, substeps, kappa, residual_base,
-    residual_scale, estimate_error, reward, collision_distance, divergence_error).
+    residual_scale, estimate_error, reward, collision_distance, divergence_error,
+    noise_method, num_threads, obs_history, online_planner, reactive_planner, obstacle_obs,
+    lidar_rays, lidar_range).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "name": "formation_v0",
