@@ -42,10 +42,13 @@ GYM_IDS: MappingProxyType[str, dict[str, str]] = MappingProxyType({
     "formation_env/FormationVelocity-v0": {"scenario": "train", "action_layer": "velocity"},
     "formation_env/FormationCompensation-v0": {"scenario": "train", "action_layer": "compensation"},
     "formation_env/FormationResidual-v0": {"scenario": "train", "action_layer": "residual"},
+    "formation_env/FormationPlanning-v0": {"scenario": "train_obstacles", "action_layer": "planning"},
 })
 #: Every id's TimeLimit: the env's own truncation, max_cycles = 60 s / Ts = 600 steps for
-#: every scenario, so the two end an episode at the same step (tested).
+#: the paper-length scenarios, so the two end an episode at the same step (tested).
 MAX_EPISODE_STEPS = 600
+#: The ids whose scenario is longer (train_obstacles: 80 s, its corridors' length).
+_LONGER = {"formation_env/FormationPlanning-v0": 800}
 
 
 def _register() -> None:
@@ -55,7 +58,7 @@ def _register() -> None:
     for env_id, kwargs in GYM_IDS.items():
         if env_id not in registry:
             register(id=env_id, entry_point="formation_env.envs.gym_env:FormationGymEnv",
-                     max_episode_steps=MAX_EPISODE_STEPS, kwargs=dict(kwargs))
+                     max_episode_steps=_LONGER.get(env_id, MAX_EPISODE_STEPS), kwargs=dict(kwargs))
 
 
 _register()

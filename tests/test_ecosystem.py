@@ -43,9 +43,10 @@ def test_import_registers_every_id_without_heavy_imports():
             "'formation_env.envs.gym_env', 'formation_env.envs.core') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     steps, heavy = out.stdout.strip().splitlines()
-    assert steps == "[600, 600, 600, 600]" and heavy == "[]"
+    assert steps == "[600, 600, 600, 600, 800]" and heavy == "[]"
     assert set(IDS) == {"formation_env/Formation-v0", "formation_env/FormationVelocity-v0",
-                        "formation_env/FormationCompensation-v0", "formation_env/FormationResidual-v0"}
+                        "formation_env/FormationCompensation-v0", "formation_env/FormationResidual-v0",
+                        "formation_env/FormationPlanning-v0"}
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -55,7 +56,7 @@ def test_registered_id_passes_check_env_and_has_its_set_up(env_id):
     expected = {"scenario": "paper", "action_layer": "velocity", **formation_env.GYM_IDS[env_id]}
     assert (core.scenario.name, core.action_layer) == (expected["scenario"], expected["action_layer"])
     # the TimeLimit and the env's own truncation agree for every registered set-up
-    assert env.spec.max_episode_steps == core.max_cycles == formation_env.MAX_EPISODE_STEPS
+    assert env.spec.max_episode_steps == core.max_cycles == (800 if "Planning" in env_id else 600)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)

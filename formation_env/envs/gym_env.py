@@ -8,11 +8,13 @@ Registered ids (``import formation_env`` registers them; ``formation_env.GYM_IDS
 | ``formation_env/FormationVelocity-v0`` | train | velocity | learning the whole robot command |
 | ``formation_env/FormationCompensation-v0`` | train | compensation | learning the compensation layer |
 | ``formation_env/FormationResidual-v0`` | train | residual | a residual on the adaptive compensator |
+| ``formation_env/FormationPlanning-v0`` | train_obstacles | planning | steering around obstacles (80 s) |
 
 ``gymnasium.make(id, **kwargs)`` overrides any argument (e.g. ``residual_base="fixed"``,
-``reward={"velocity": 1.0}``). Every id has ``max_episode_steps=600`` in its spec: the
-TimeLimit that ``make`` adds ends an episode at the same step as the env's own truncation
-(``max_cycles`` = 60 s / Ts = 600), so it changes nothing, and the env's step still reports
+``reward={"velocity": 1.0}``). Every id has ``max_episode_steps=600`` in its spec (800 for
+FormationPlanning-v0: its scenario's 80 s): the TimeLimit that ``make`` adds ends an
+episode at the same step as the env's own truncation (``max_cycles`` = duration / Ts), so
+it changes nothing, and the env's step still reports
 ``episode_metrics``. With ``max_cycles`` above 600 also pass ``max_episode_steps`` (or -1,
 no TimeLimit), or the TimeLimit cuts the episode short without ``episode_metrics``.
 ``gymnasium.make_vec(id, num_envs=n)`` (sync) works too; for SB3 training the batched
@@ -74,19 +76,23 @@ class FormationGymEnv(RenderMixin, gym.Env):
         return obs.reshape(-1), {}
 
     def _check_time_limit(self, options: dict | None) -> None:
-        """gymnasium.make wraps the registered ids in a TimeLimit of max_episode_steps (600
-        unless make was given another), which the env cannot see (make hands it a spec
-        without the limit). Episodes longer than 600 steps are then cut, without
+        """gymnasium.make wraps the registered ids in a TimeLimit of max_episode_steps (600 or
+        the id's own, unless make was given another), which the env cannot see (make hands it a spec
+        without the limit). Episodes longer than the registered limit are then cut, without
         episode_metrics: warn once, naming the fix."""
         if self.spec is None or self._warned_limit:
             return
         core = self.core
         scenario = options.get("scenario") if isinstance(options, dict) else None
         cycles = core.max_cycles if scenario is None else core.max_cycles_for(scenario)
-        if cycles > MAX_EPISODE_STEPS:
+        try:  # the registered limit (make's own override is not visible from here)
+            limit = gym.spec(self.spec.id).max_episode_steps or MAX_EPISODE_STEPS
+        except gym.error.Error:
+            limit = MAX_EPISODE_STEPS
+        if cycles > limit:
             self._warned_limit = True
             warnings.warn(f"{self.spec.id}: episodes of max_cycles={cycles} steps are cut at "
-                          f"{MAX_EPISODE_STEPS} by gymnasium.make's TimeLimit unless make was given "
+                          f"{limit} by gymnasium.make's TimeLimit unless make was given "
                           f"max_episode_steps={cycles}", stacklevel=3)
 
     def step(self, action: np.ndarray):
