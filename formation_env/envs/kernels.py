@@ -69,7 +69,13 @@ from formation_env.geometry.kernels import (
     wrap,
 )
 from formation_env.obstacles.constants import PROXIMITY_RANGE
-from formation_env.obstacles.kernels import nearest_k_into, nearest_obstacle, ray_distance
+from formation_env.obstacles.kernels import (
+    circle_distance,
+    nearest_k_into,
+    nearest_obstacle,
+    ray_distance,
+    segment_distance,
+)
 from formation_env.online.constants import AGENT, BLENDS, REACTIVE
 from formation_env.online.kernels import apply_change, clearance_of, reactive_plan, second_order
 from formation_env.planning.kernels import path_pose, shape_point, table_point
@@ -694,6 +700,8 @@ def _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w):  # pragma
     has_world = counts.shape[0] != 0
     q_err, q_des, pose, c_plan, s_plan = sig.q_err, sig.q_des, sig.pose, w.c_des, w.s_des
     rel, dist, mask = np.empty((k_max, 2)), np.empty(k_max), np.empty(k_max, np.bool_)
+    # the obstacles within the lidar's range of a robot (the others cannot shorten a ray)
+    near_c, near_s = np.empty((circles.shape[1], 3)), np.empty((segments.shape[1], 4))
     for n in range(lo, hi):
         if not (stepping or active[n]):
             continue
@@ -718,10 +726,23 @@ def _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w):  # pragma
                     _put(obs, n, i, j + 2, dist[m] * inv, clip)
                     obs[n, i, j + 3] = 1.0 if mask[m] else 0.0
                     j += 4
+            if rays == 0:
+                continue
+            px, py = pose[n, i, 0], pose[n, i, 1]
+            mc = 0
+            for m in range(nc):
+                if circle_distance(px, py, circ[m, 0], circ[m, 1], circ[m, 2])[0] <= rng:
+                    near_c[mc] = circ[m]
+                    mc += 1
+            ms = 0
+            for m in range(ns):
+                if segment_distance(px, py, seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3])[0] <= rng:
+                    near_s[ms] = seg[m]
+                    ms += 1
             for r in range(rays):
                 phi = pose[n, i, 2] + angles[r]
-                obs[n, i, j + r] = ray_distance(pose[n, i, 0], pose[n, i, 1], math.cos(phi), math.sin(phi),
-                                                circ, seg, rng) / rng
+                obs[n, i, j + r] = ray_distance(px, py, math.cos(phi), math.sin(phi), near_c[:mc],
+                                                near_s[:ms], rng) / rng
 
 
 @inline
