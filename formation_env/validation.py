@@ -17,7 +17,11 @@ __all__ = ["action_array", "as_finite_array", "check_trailing_shape", "config_in
 def as_finite_array(value: object, name: str, dtype: type = np.float64) -> np.ndarray:
     """Convert ``value`` to a float array, raising InputError if it holds NaN or inf (or
     complex numbers, whose imaginary part the conversion would drop with only a warning)."""
-    if np.iscomplexobj(value):
+    try:  # (iscomplexobj converts a list: a ragged one is a ValueError there already)
+        complex_values = np.iscomplexobj(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {type(value).__name__}: {exc}") from None
+    if complex_values:
         raise InputError(f"{name} must be real, got complex values")
     try:
         arr = np.array(value, dtype=dtype)

@@ -421,3 +421,10 @@ def test_robot_params_check_their_limits_and_complex_input_is_refused():
         env.step({a: np.zeros(2, complex) for a in env.agents})
     assert_same_state(before, snapshot(env.core))
     env.step({a: np.zeros(2, np.int64) for a in env.agents})  # ints are fine
+
+
+def test_a_ragged_list_is_an_input_error_naming_the_argument():
+    from formation_env.validation import as_finite_array
+
+    with pytest.raises(InputError, match="x must be numeric"):
+        as_finite_array([[1.0, 2.0], [3.0]], "x")
