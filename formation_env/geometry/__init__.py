@@ -6,6 +6,17 @@
 - :mod:`~formation_env.geometry.constants`: the degeneracy thresholds both share.
 """
 
+from formation_env.geometry.cluster import (
+    column,
+    forward_n,
+    inverse_jacobian_n,
+    inverse_n,
+    jacobian_n,
+    line_abreast,
+    num_robots,
+    regular_polygon,
+    wedge,
+)
 from formation_env.geometry.constants import MIN_DISTANCE, MIN_SIN_BETA
 from formation_env.geometry.triangle import (
     degenerate_mask,
@@ -25,12 +36,21 @@ __all__ = [
     "MIN_DISTANCE",
     "MIN_SIN_BETA",
     "NUM_ROBOTS",
+    "column",
     "degenerate_mask",
     "forward",
+    "forward_n",
     "infeasible_shape_mask",
     "inverse",
     "inverse_jacobian",
+    "inverse_jacobian_n",
+    "inverse_n",
     "jacobian",
+    "jacobian_n",
+    "line_abreast",
+    "num_robots",
     "orientation",
+    "regular_polygon",
+    "wedge",
     "wrap_angle",
 ]
