@@ -25,12 +25,13 @@ def t_critical_975(df: int) -> float:
 
 
 def mean_ci95(values: np.ndarray) -> tuple[float, float]:
-    """(mean, half-width of the 95 % t-interval of the mean); half-width 0 for one value."""
+    """(mean, half-width of the 95 % t-interval of the mean); half-width 0 for one value or
+    identical values."""
     x = np.asarray(values, dtype=np.float64).ravel()
     if x.size == 0:
         raise ValueError("no values")
-    if x.size == 1:
-        return float(x[0]), 0.0
+    if x.size == 1 or (x == x[0]).all():  # identical values (a deterministic scenario): exactly
+        return float(x[0]), 0.0  # that value, interval 0 (the float mean and std carry ~1e-17 of noise)
     half = t_critical_975(x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
     return float(x.mean()), float(half)
 

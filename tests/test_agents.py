@@ -26,6 +26,8 @@ def test_mean_ci95_and_worst_fraction_on_known_inputs():
     assert mean == 3.0
     assert ci == pytest.approx(2.776 * np.sqrt(2.5) / np.sqrt(5))
     assert mean_ci95([7.0]) == (7.0, 0.0)
+    same = 0.1 + 0.2  # 20 of them: numpy's mean is off by an ulp and the std is 5.7e-17
+    assert mean_ci95(np.full(20, same)) == (same, 0.0)
     assert worst_fraction_mean(np.arange(1, 21)) == pytest.approx(19.5)  # worst 2 of 20
     assert worst_fraction_mean([3.0, 1.0]) == 3.0
     rng = np.random.default_rng(0)  # coverage of the interval: ~95 % of 2000 trials
