@@ -14,7 +14,9 @@ the model as an ordinary SB3 zip, with no sidecar. Then (README, "Bring your own
 from __future__ import annotations
 
 import argparse
+import os
 
+import torch
 from stable_baselines3 import PPO
 
 from formation_env.envs.sb3 import make_vec_env
@@ -27,6 +29,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="model.zip", help="where to save the model")
     args = p.parse_args()
+    if "OMP_NUM_THREADS" not in os.environ:  # small MLPs: a second intra-op thread only
+        torch.set_num_threads(1)  # contends with the env (formation-env train does the same)
     env = make_vec_env(8, scenario="train", action_layer="residual")  # 24 robot slots
     # a small initial std: the untrained residual starts near the adaptive compensator
     model = PPO("MlpPolicy", env, n_steps=128, batch_size=768, n_epochs=5, gamma=0.95,
