@@ -338,12 +338,11 @@ def _main_obstacles(args: argparse.Namespace) -> int:
         raise UsageError("--no-figures and --noise-method are for --suite compensation (the obstacle suite "
                          "draws no figure and its scenes have no sensor noise)")
     policies = parse_policies(getattr(args, "policy", []))
-    taken = sorted(set(policies) & set(LEARNED_PLANNING))
+    taken = sorted(set(policies) & {*LEARNED_PLANNING, *ONLINE_PLANNERS})
     if taken:
-        raise UsageError(f"--policy {taken[0]}: a shipped method of the obstacle suite; choose another name")
-    check_output_dir(args.out, "--out")
-    if args.json:
-        check_output_file(args.json, "--json")
+        raise UsageError(f"--policy {taken[0]}: a built-in method of the obstacle suite "
+                         f"({', '.join([*ONLINE_PLANNERS, *LEARNED_PLANNING])}); choose another name")
+    _check_outputs(args, [*policies.values(), *LEARNED_PLANNING.values()])
     given = _policy_spec(args)
     methods = {p: planner_method(p) for p in ONLINE_PLANNERS}
     if not args.no_shipped:

@@ -15,7 +15,8 @@ Per run: ``success`` (the episode reached its end without a collision or diverge
 the formation's centroid ended within :data:`GOAL_RADIUS` of the off-line plan's last
 point), ``collision`` (with an obstacle or another robot), ``min_clearance`` [m] (the
 closest any robot's footprint came to an obstacle), ``time_to_goal`` [s] (the first time
-the centroid was within GOAL_RADIUS of that point; the plans are timed, so this shows a
+the centroid was within GOAL_RADIUS of that point, checked on every step but the episode's
+last, whose state the auto-reset replaces; the plans are timed, so this shows a
 formation held back, not a faster one), the formation errors ``IAE_P`` / ``IAE_S`` split
 into ``in`` and ``out`` of the obstacle region (the plan's centroid within 2 m of an
 obstacle: the same region for every method), the references' deviation from the off-line

@@ -368,3 +368,63 @@ def test_benchmark_suite_usage_errors(argv, message, tmp_path):
     with pytest.raises(UsageError, match=message.replace("(", r"\(")):
         main([*argv, "--out", str(tmp_path / "o")])
     assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------- review findings, pinned
+def test_the_reactive_offsets_always_include_the_plan_itself():
+    with pytest.raises(ConfigError, match="offsets include 0"):
+        ReactivePlanner(offset_max=0.3, offset_step=0.2)  # -0.3, -0.1, 0.1, 0.3: no 0
+    core = FormationCore(1, scenario="paper_obstacles", action_layer="residual", online_planner="reactive",
+                         reactive_planner={"offset_max": 1.2, "offset_step": 0.4})
+    core.reset(seed=0)
+    run(core, steps=60)  # 6 s: no obstacle near yet
+    assert core._world.state[0, 0] == 0.0 and core.obstacle_metrics()["deviation_P"][0] == 0.0
+
+
+def test_observation_settings_are_read_only():
+    core = FormationCore(1, action_layer="planning")
+    with pytest.raises(AttributeError):
+        core.lidar_rays = 20  # the observation's size and the step's writes follow it
+
+
+def test_a_partial_reset_at_the_control_layer_observes_what_a_fresh_one_does():
+    a = FormationCore(2, scenario="corridor", action_layer="control")
+    a.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        a.advance(rng.uniform(-1, 1, (2, 3, 2)))
+    a.reset(seed=5, indices=[1])
+    b = FormationCore(2, scenario="corridor", action_layer="control")
+    b.reset(seed=5)  # formation 1 gets seed 5 + 1, episode 0, as a.reset(seed=5, indices=[1]) gave it
+    np.testing.assert_array_equal(a.obs[1], b.obs[1])
+
+
+def test_deviation_is_measured_without_obstacles_too():
+    core = FormationCore(2, scenario="paper", action_layer="planning")
+    core.reset(seed=0)
+    core.reset(indices=[1], options={"scenario": "gap"})
+    action = np.zeros((2, 3, 2))
+    action[:, :, 0] = 0.5
+    for _ in range(100):
+        core.advance(action)
+    m = core.episode_metrics()
+    assert m["deviation_P"][0] > 1.0 and m["deviation_P"][0] == pytest.approx(m["deviation_P"][1])
+    assert np.isnan(m["deviation_S"][0]) and m["deviation_S"][1] == 0.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--policy", "reactive=x.zip"], "--policy reactive: a built-in method of the obstacle suite"),
+    (["--json", "agents/policies/ppo_planning.json"], "--json agents/policies/ppo_planning.json"),
+])
+def test_the_obstacle_suite_protects_its_methods_and_files(argv, message, tmp_path, monkeypatch):
+    from agents.benchmark import main
+    from formation_env.cli import UsageError
+
+    (tmp_path / "x.zip").write_bytes(b"")
+    monkeypatch.chdir(tmp_path)
+    argv = [a.replace("agents/policies/ppo_planning.json", str(
+        __import__("agents.benchmark", fromlist=["LEARNED_PLANNING"]).LEARNED_PLANNING["learned_planning"]
+        .with_suffix(".json"))) for a in argv]
+    with pytest.raises(UsageError, match=message.split(" agents/")[0]):
+        main(["--suite", "obstacles", *argv, "--out", str(tmp_path / "o")])
+    assert not (tmp_path / "o").exists()

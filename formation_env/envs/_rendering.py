@@ -116,7 +116,7 @@ class RenderMixin:
             obstacles = core.obstacles[0] if core.has_obstacles else None
             self._renderer.reset(*self._episode_path(), obstacles=obstacles)
             self._render_stale = False
-        changed = core.online.code != NO_PLANNER  # the references' centroid off the plan: trailed
+        changed = core._planner_code != NO_PLANNER  # the references' centroid off the plan: trailed
         frame = self._renderer.draw(s["pose"][0], geometry.inverse(s["q_des"][0], check=False),
                                     float(s["t"][0]), s["q_des"][0, :2] if changed else None)
         if self.render_mode == "rgb_array":

@@ -243,11 +243,12 @@ class FormationCore:
         self.reactive_planner = coerce_reactive(reactive_planner)
         #: the step's planner code: the agent's targets at the planning layer
         self._planner_code = AGENT if self.layer.code == PLANNING else self.online.code
-        self.obstacle_obs = (observation.DEFAULT_OBSTACLE_OBS.get(action_layer, 0) if obstacle_obs is None
-                             else config_int(obstacle_obs, "obstacle_obs", low=0))
-        self.lidar_rays = (observation.DEFAULT_LIDAR_RAYS.get(action_layer, 0) if lidar_rays is None
-                           else config_int(lidar_rays, "lidar_rays", low=0))
-        self.lidar_range = config_real(lidar_range, "lidar_range", low=0.0, strict=True)
+        # read-only (properties below): the observation's size and the step's writes follow them
+        self._obstacle_obs = (observation.DEFAULT_OBSTACLE_OBS.get(action_layer, 0) if obstacle_obs is None
+                              else config_int(obstacle_obs, "obstacle_obs", low=0))
+        self._lidar_rays = (observation.DEFAULT_LIDAR_RAYS.get(action_layer, 0) if lidar_rays is None
+                            else config_int(lidar_rays, "lidar_rays", low=0))
+        self._lidar_range = config_real(lidar_range, "lidar_range", low=0.0, strict=True)
         if not isinstance(residual_base, Compensator):
             COMPENSATORS.resolve(residual_base, "residual_base")  # a ConfigError naming the known ones
         estimate_error = config_real(estimate_error, "estimate_error")
@@ -372,6 +373,12 @@ class FormationCore:
             obs_k=self.obstacle_obs, obs_lidar=self.lidar_rays, lidar_range=self.lidar_range,
             lidar_angles=np.arange(self.lidar_rays) * (2.0 * np.pi / max(self.lidar_rays, 1)))
 
+    obstacle_obs = property(lambda self: self._obstacle_obs,
+                            doc="K nearest obstacles in each robot's observation (read-only: fixes obs_dim)")
+    lidar_rays = property(lambda self: self._lidar_rays,
+                          doc="lidar rays per robot (read-only: fixes obs_dim)")
+    lidar_range = property(lambda self: self._lidar_range, doc="the lidar's range [m] (read-only)")
+
     # ------------------------------------------------------------------ construction
     def _resolve_max_cycles(self, value: int | None, scenario: Scenario) -> int:
         if value is not None:
@@ -492,6 +499,7 @@ class FormationCore:
         self._signals.prev_action[idx] = 0.0
         if self.layer.code == CONTROL:  # the agent's v_d and its compensator's v_ref: none yet
             self._signals.v_d[idx] = 0.0
+            self._signals.v_d_dot[idx] = 0.0
             self._signals.v_ref_base[idx] = 0.0
         self._reset_world(idx, scene, indices is None)
         if self._controller is not None:
@@ -751,22 +759,25 @@ class FormationCore:
         closest any robot's footprint came; inf: no obstacle), region_time [s] (the plan's
         centroid within ReactivePlanner.region of an obstacle), IAE_P_region / IAE_S_region
         (the IAE inside it; IAE - these: outside), deviation_P (sum Ts |o| [m s], the
-        references' centroid off the plan) and deviation_S (sum Ts ||S_ref - S_plan||)."""
+        references' centroid off the plan) and deviation_S (sum Ts ||S_ref - S_plan||; NaN
+        for an episode without an obstacle scene, whose plan's shape may change by itself)."""
         sel = slice(None) if indices is None else np.asarray(indices)
         w = self._world
         return {"obstacle_collision": w.hit[sel].astype(float), "min_clearance": w.min_clearance[sel].copy(),
                 "region_time": w.region_time[sel].copy(), "IAE_P_region": w.iae_p_region[sel].copy(),
                 "IAE_S_region": w.iae_s_region[sel].copy(), "deviation_P": w.deviation_p[sel].copy(),
-                "deviation_S": w.deviation_s[sel].copy()}
+                # NaN where the episode has no constant off-line shape to compare with (no scene)
+                "deviation_S": np.where(np.isnan(w.base_shape[sel, 0]), np.nan, w.deviation_s[sel])}
 
     def constraints(self) -> tuple[np.ndarray, np.ndarray] | None:
         """safe-control-gym's per-step constraint information, or None without obstacles:
         (values (N, 3): each robot's radius minus its distance to the nearest obstacle [m],
-        <= 0 satisfied; violation (N,) bool: some value > 0). Views until the next step."""
+        <= 0 satisfied, -inf for a formation without obstacles; violation (N,) bool: some
+        value > 0). New arrays each call."""
         if not self.has_obstacles:
             return None
         w = self._world
-        return -w.clearance, w.hit
+        return -w.clearance, w.hit.copy()
 
     @property
     def obstacles(self) -> list:

@@ -786,11 +786,13 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
                     region_time[n] += dt
                     iae_p_in[n] += dt * e_p
                     iae_s_in[n] += dt * e_s
-                dev_p[n] += dt * abs(plan_state[n, 0])
-                if base_shape[n, 0] == base_shape[n, 0]:  # NaN: no off-line shape to compare with
-                    dev_s[n] += dt * math.sqrt((q_des[n, 3] - base_shape[n, 0]) ** 2
-                                               + (q_des[n, 4] - base_shape[n, 1]) ** 2
-                                               + (q_des[n, 5] - base_shape[n, 2]) ** 2)
+            # the references' change, with or without obstacles (a planning agent moves them
+            # on any scenario)
+            dev_p[n] += dt * abs(plan_state[n, 0])
+            if base_shape[n, 0] == base_shape[n, 0]:  # NaN: no off-line shape to compare with
+                dev_s[n] += dt * math.sqrt((q_des[n, 3] - base_shape[n, 0]) ** 2
+                                           + (q_des[n, 4] - base_shape[n, 1]) ** 2
+                                           + (q_des[n, 5] - base_shape[n, 2]) ** 2)
             hit_out[n] = hit
             collision = collision or hit
         diverged = (not finite[n - lo]) or e_p + e_s > divergence or degen[n]

@@ -125,7 +125,7 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
     num = offsets.shape[0]
     per = max(int(round(period / dt)), 1)  # filter steps per sample
     for k in range(num):
-        offsets[k] = -offset_max + k * offset_step
+        offsets[k] = (k - (num - 1) // 2) * offset_step  # an exact 0 in the middle (the plan)
         o, r = state[0], state[2]
         o_pred[k, 0] = o
         for j in range(1, ahead + 1):

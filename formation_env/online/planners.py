@@ -106,10 +106,12 @@ class ReactivePlanner:
             else:
                 strict = f.name not in ("margin", "w_blend", "w_offset", "w_change")
                 object.__setattr__(self, f.name, config_real(value, name, low=0.0, strict=strict))
-        offsets = 2.0 * self.offset_max / self.offset_step
-        if abs(offsets - round(offsets)) > 1e-9 or round(offsets) + 1 > MAX_OFFSETS:
-            raise ConfigError(f"ReactivePlanner: 2 offset_max / offset_step must be a whole number <= "
-                              f"{MAX_OFFSETS - 1}, got {offsets!r}")
+        # offset_max / offset_step whole: the grid -offset_max + k offset_step holds 0 (the
+        # plan itself), else a planner with nothing near would still shift the references
+        half = self.offset_max / self.offset_step
+        if abs(half - round(half)) > 1e-9 or 2 * round(half) + 1 > MAX_OFFSETS:
+            raise ConfigError(f"ReactivePlanner: offset_max / offset_step must be a whole number <= "
+                              f"{(MAX_OFFSETS - 1) // 2} (so that the offsets include 0), got {half!r}")
         if not 1 <= self.samples_ahead <= MAX_SAMPLES:
             raise ConfigError(f"ReactivePlanner: samples_ahead must be in 1..{MAX_SAMPLES}, got "
                               f"{self.samples_ahead}")
