@@ -99,17 +99,7 @@ class RewardWeights:
     def coerce(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
         """A RewardWeights from itself, None (the defaults) or a dict of overrides
         ({"velocity": 0.5}, as the ``train`` configs write them)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        if isinstance(value, Mapping):
-            unknown = sorted(set(value) - {f.name for f in fields(cls)})
-            if unknown:
-                raise ConfigError(f"unknown reward weight(s) {unknown}; known: "
-                                  f"{', '.join(f.name for f in fields(cls))}")
-            return cls(**value)
-        raise ConfigError(f"reward must be a RewardWeights or a dict of weights, got {type(value).__name__}")
+        return coerce_settings(cls, value, "reward", "weight")
 
 
 def coerce_robot(value: RobotParams | str | Sequence[str | Sequence[float]] | None) -> RobotParams:
@@ -875,18 +865,24 @@ def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, 
 def coerce_reactive(value: ReactivePlanner | Mapping[str, Any] | None) -> ReactivePlanner:
     """ReactivePlanner from itself, None (the defaults) or a dict of overrides; an unknown
     setting is a ConfigError naming the known ones."""
+    return coerce_settings(ReactivePlanner, value, "reactive_planner", "setting")
+
+
+def coerce_settings(cls: type, value: Any, arg: str, item: str) -> Any:
+    """A settings dataclass ``cls`` from itself, None (its defaults) or a dict of overrides;
+    ConfigError for an unknown key (naming the known ones) or another type. ``arg``: the
+    argument's name, ``item``: what one field is ("weight", "setting")."""
     if value is None:
-        return ReactivePlanner()
-    if isinstance(value, ReactivePlanner):
+        return cls()
+    if isinstance(value, cls):
         return value
     if isinstance(value, Mapping):
-        known = [f.name for f in fields(ReactivePlanner)]
+        known = [f.name for f in fields(cls)]
         unknown = sorted(set(value) - set(known))
         if unknown:
-            raise ConfigError(f"unknown reactive_planner setting(s) {unknown}; known: {', '.join(known)}")
-        return ReactivePlanner(**value)
-    raise ConfigError(f"reactive_planner must be a ReactivePlanner or a dict of settings, got "
-                      f"{type(value).__name__}")
+            raise ConfigError(f"unknown {arg} {item}(s) {unknown}; known: {', '.join(known)}")
+        return cls(**value)
+    raise ConfigError(f"{arg} must be a {cls.__name__} or a dict of {item}s, got {type(value).__name__}")
 
 
 def _writeable(array: np.ndarray) -> np.ndarray:

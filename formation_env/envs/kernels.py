@@ -221,7 +221,7 @@ class World(NamedTuple):
     (:mod:`formation_env.online`); zero obstacles and NO_PLANNER for the scenarios without
     them (the step then does none of this record's work). Outputs updated every step."""
 
-    planner: int  # online.constants NO_PLANNER or REACTIVE
+    planner: int  # online.constants NO_PLANNER, REACTIVE or AGENT (the planning action layer)
     radius: float  # [m] a robot's footprint for obstacle contact (obstacles.constants.ROBOT_RADIUS)
     margin: float  # [m] the reactive planner's clearance target
     region: float  # [m] the plan's centroid this close to an obstacle: "in the obstacle region"
@@ -557,9 +557,11 @@ def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no c
 @inline
 def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pragma: no cover - compiled
     """The on-line planning layer: whether the plan's centroid is in the obstacle region,
-    then (REACTIVE) the reactive planner's change of q_des, q_des_dot
-    (:func:`formation_env.online.kernels.reactive_plan`; after a reset: the state's
-    change, zero, without a new choice). Nothing for formations without obstacles."""
+    then the change of q_des, q_des_dot: REACTIVE, the reactive planner's
+    (:func:`formation_env.online.kernels.reactive_plan`); AGENT (the planning action
+    layer), the filter towards the robots' mean action's targets; after a reset the
+    state's change, zero, without a new choice. Nothing for formations without obstacles
+    unless the agent plans."""
     circles, segments, counts, state = world.circles, world.segments, world.counts, world.state
     reactive, agent = world.planner == REACTIVE, world.planner == AGENT
     region, column = world.region, world.column
