@@ -3,7 +3,7 @@
     python benchmarks/step_stages.py [--num-envs 4096] [--layer residual] [--scenario train ...]
 
 Compiles a copy of ``formation_env.envs.kernels.env_step`` that runs its stages (the same
-inline functions, in the same order) up to stage S, for S = 0 (allocation only) to 8 (the
+inline functions, in the same order) up to stage S, for S = 0 (allocation only) to 9 (the
 whole step), and times each on the env's own records with random actions: a stage's cost
 is the difference to the one before (the 20th percentile of 15 windows of 10 calls). The
 state moves on with every call (episodes are not reset here), so this profiles the
@@ -22,33 +22,38 @@ import numpy as np
 from formation_env.envs import kernels as K
 from formation_env.envs.sb3 import make_vec_env
 
-STAGES = ("alloc", "apply_action", "integrate", "measure", "plan", "control", "compensate", "observe",
-          "reward_done")
+STAGES = ("alloc", "apply_action", "integrate", "measure", "plan", "online", "control", "compensate",
+          "observe", "reward_done")
 
 
 @numba.njit
 def _upto(S, active, action, obs, records, lo, hi):  # pragma: no cover - compiled
     cfg, robots, plans = records.config, records.robots, records.plans
     ctrl, comp, sig, out = records.control, records.compensation, records.signals, records.outputs
+    world = records.world
     m = hi - lo
     w = K._Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
-                np.empty(m))
+                np.empty(m), np.zeros(m, np.bool_))
     if S >= 1:
-        K._apply_action(lo, hi, action, cfg, robots, sig)
+        K._apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
     if S >= 2:
         K._integrate(lo, hi, cfg, robots, sig)
     if S >= 3:
         K._measure(lo, hi, True, active, cfg, robots, sig, out, w)
     if S >= 4:
         K._plan(lo, hi, True, active, cfg, plans, robots, sig, w)
-    if S >= 5:
-        K._control(lo, hi, True, active, cfg, ctrl, robots, sig, w)
+    if S >= 5 and world.counts.shape[0] != 0:
+        K._online(lo, hi, True, active, cfg, plans, world, robots, sig, w)
     if S >= 6:
-        K._compensate(lo, hi, True, active, cfg, comp, sig)
+        K._control(lo, hi, True, active, cfg, ctrl, robots, sig, w)
     if S >= 7:
-        K._observe(lo, hi, True, active, obs, cfg, robots, sig, w)
+        K._compensate(lo, hi, True, active, cfg, comp, sig)
     if S >= 8:
-        K._reward_done(lo, hi, cfg, robots, sig, out, w)
+        K._observe(lo, hi, True, active, obs, cfg, robots, sig, w)
+        if cfg.obs_extra >= 0:
+            K._observe_world(lo, hi, True, active, obs, cfg, world, sig, w)
+    if S >= 9:
+        K._reward_done(lo, hi, cfg, robots, sig, out, world, w)
     return 0
 
 

@@ -465,28 +465,13 @@ class FormationCore:
         # the simulator's seeding rule: formation k gets seed + k and episode 0; without a
         # seed, each formation its own next episode. The plan is drawn from the same keys.
         scen = scenario or self._scenario
-        scene = scen.make_scene(keys, episodes, dt=self.dt)  # None: no obstacles
-        if scene is None:
-            new_plan = scen.make_plan(keys, episodes, dt=self.dt)  # on our grid
-        else:
-            new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
-            if self.online.uses_schedule:
-                new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
-        if scenario is not None:
-            self.set_scenario(scenario)
-        if indices is None:
-            self._plans = PlanTable(new_plan)
-        else:
-            self._plans.write(idx, new_plan)
-        q0, _ = new_plan(0.0)
-        x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
-        heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
-        pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
-        if seed is None and not first:
-            self.sim.reset(pose0, indices=idx)
-        else:
-            self.sim.reset(pose0, seed=keys, indices=idx)
-        self._signals.prev_action[idx] = 0.0
+        scene = None
+        if indices is None or seed is not None or scenario is not None or not self._restart_compiled(idx):
+            scene = self._start_episodes(idx, keys, episodes, scen, scenario, seed is None and not first,
+                                         indices is None)
+            self._signals.prev_action[idx] = 0.0
+            for name in _RUNNING_INDEXES:
+                getattr(self._outputs, name)[idx] = 0.0
         if self.layer.code == CONTROL:  # the agent's v_d and its compensator's v_ref: none yet
             self._signals.v_d[idx] = 0.0
             self._signals.v_d_dot[idx] = 0.0
@@ -494,8 +479,6 @@ class FormationCore:
         self._reset_world(idx, scene, indices is None)
         if self._controller is not None:
             self._controller.reset(self.n, None if indices is None else idx)
-        for name in _RUNNING_INDEXES:
-            getattr(self._outputs, name)[idx] = 0.0
         self._sync_records()
         if indices is None:
             active = self._everyone
@@ -513,6 +496,70 @@ class FormationCore:
                 self._obs[idx] = self._compose(idx)
         else:
             self._obs = self._frame
+
+    def _start_episodes(self, idx: np.ndarray, keys: np.ndarray, episodes: np.ndarray, scen: Scenario,
+                        switch_to: Scenario | None, next_episode: bool, full: bool) -> Any:
+        """The plans, robots and simulator episodes of formations idx (keys, episodes: the
+        new episodes' counters; scen: their scenario, made the core's own first if it is
+        ``switch_to``; ``next_episode``: the simulator continues each formation's stream,
+        else it is seeded with keys). Returns the scene (None: no obstacles)."""
+        scene = scen.make_scene(keys, episodes, dt=self.dt)  # None: no obstacles
+        if scene is None:
+            new_plan = scen.make_plan(keys, episodes, dt=self.dt)  # on our grid
+        else:
+            new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
+            if self.online.uses_schedule:
+                new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
+        if switch_to is not None:  # (after the draws that may raise: a rejected reset changes nothing)
+            self.set_scenario(switch_to)
+        if full:
+            self._plans = PlanTable(new_plan)
+        else:
+            self._plans.write(idx, new_plan)
+        q0, _ = new_plan(0.0)
+        x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
+        heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
+        pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
+        if next_episode:
+            self.sim.reset(pose0, indices=idx)
+        else:
+            self.sim.reset(pose0, seed=keys, indices=idx)
+        return scene
+
+    def _restart_compiled(self, idx: np.ndarray) -> bool:
+        """:meth:`_start_episodes` (next episodes), the last actions and running indexes of a
+        partial reset in one compiled call (:func:`formation_env.envs.kernels.restart_random`:
+        the same numbers) where it applies: a random-plan scenario without obstacles whose
+        plans fit the plan table as drawn (certified keywords, no trajectory table). Returns
+        False, with nothing changed, where it does not."""
+        scen, plans = self._scenario, self._plans
+        if scen.scene is not None or not scen.is_random_plan or plans.table_slots or idx.size == 0:
+            return False
+        spec = scen._random_spec
+        terms, switches = plans.arrays[2].shape[3], plans.arrays[3].shape[1]
+        if not (spec.path_certified and spec.shape_certified) or spec.num_terms > terms \
+                or spec.num_switches > switches:
+            return False
+        from formation_env.envs import kernels as k
+
+        sim = self.sim
+        ep, rand = sim._ep, sim.randomization
+        if rand.robot_sets:  # the robots of the next episodes (drawn from their counters)
+            nominal = rand.robot_theta(ep.seed[idx], ep.episode[idx] + np.uint64(1), sim.num_robots)
+        else:
+            nominal = np.broadcast_to(sim.robot.theta, (idx.size, *sim.robot.theta.shape[-2:]))
+        self._sync_records()
+        family = np.empty(idx.size, np.int64)
+        done = k.restart_random(idx, self._records, spec.draw_lanes, spec.draw_step, spec.num_terms,
+                                spec.num_switches, spec.codes, spec.constants, spec.transition,
+                                rand.as_array(sim.dt), np.array(nominal, dtype=np.float64, order="C"),
+                                family)  # (a writeable copy: one compiled signature)
+        if done != k.RESTARTED:
+            return False
+        plans.family[idx] = spec.family_names[family]
+        plans._plan = None
+        sim._events_pending = bool(np.any(ep.payload_at >= 0))
+        return True
 
     def _reset_world(self, idx: np.ndarray, scene: Any, full: bool) -> None:
         """The World rows idx for a new episode: the scene's obstacles (none: zero rows),

@@ -63,6 +63,7 @@ from formation_env.geometry.kernels import (
     SMALL_ANGLE,
     degenerate,
     forward_trig,
+    inverse,
     inverse_cs,
     norm2,
     small_angle_cos_sin,
@@ -78,11 +79,11 @@ from formation_env.obstacles.kernels import (
 )
 from formation_env.online.constants import AGENT, BLENDS, REACTIVE
 from formation_env.online.kernels import apply_change, clearance_of, reactive_plan, second_order
-from formation_env.planning.kernels import path_pose, shape_point, table_point
+from formation_env.planning.kernels import path_pose, random_plan_rows, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
 from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
-from formation_env.sim.constants import STREAM_NOISE
-from formation_env.sim.kernels import box_muller_row, uniform_row, ziggurat_row
+from formation_env.sim.constants import STREAM_NOISE, STREAM_RESET
+from formation_env.sim.kernels import box_muller_row, start_episodes, uniform_row, ziggurat_row
 
 #: StepConfig.noise: none, or how the normals are drawn (rng.NOISE_METHODS' order + 1)
 NO_NOISE, NOISE_BOX_MULLER, NOISE_ZIGGURAT = 0, 1, 2
@@ -882,3 +883,92 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     if stepping:
         _reward_done(lo, hi, cfg, robots, sig, out, world, w)
     return code
+
+
+# ---------------------------------------------------------------------- partial resets
+#: restart_random's results: done, or nothing written (the caller takes the numpy path)
+RESTARTED, NOT_RESTARTED = 0, 1
+
+
+@jit
+def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, width, rand, nominal,
+                   family):  # pragma: no cover - compiled
+    """A partial reset of formations ``idx`` (distinct) of a random-plan scenario without
+    obstacles in one call: the next episode's plan (the random plan's draw and
+    :func:`formation_env.planning.kernels.random_plan_rows`), its q_des at t = 0, the robots
+    placed by K^-1 (eq. 5) along the path heading, the simulator's episode start
+    (:func:`formation_env.sim.kernels.start_episodes`), the plan rows written padded as
+    PlanTable.write pads them, and the running indexes and last actions zeroed. It is what
+    FormationCore.restart does in numpy for these resets (~15 small calls, ~0.4-0.8 ms per
+    step at N = 4096 with ~44 resets a step): the same scalar functions in the same order,
+    so the same numbers to the bit (tested against that path).
+
+    Every check comes before any write: a plan that is not finite or whose path stops at
+    t = 0 returns NOT_RESTARTED with nothing changed (the numpy path then raises its error).
+
+    Args:
+        idx: (m,) int64 formations. records: the env's StepRecords.
+        lanes, plan_step: the plan draw's uniforms per formation and its step counter
+            (RandomPlanSpec.draw's). terms, switches: the drawn rows' sinusoid terms and shape
+            switches. codes, cst, width: RandomPlanSpec.codes, .constants, .transition [s].
+        rand: Randomization.as_array(dt). nominal: (m, 3, 6) the robots' nominal theta.
+        family: (m,) int64 output, the drawn family (index into the spec's families).
+    """
+    robots, plans, out, sig = records.robots, records.plans, records.outputs, records.signals
+    seeds, episodes = robots.seeds, robots.episodes
+    m = idx.shape[0]
+    u = np.empty((m, lanes))
+    stream = np.uint64(STREAM_RESET)
+    for j in range(m):
+        uniform_row(seeds[idx[j]], episodes[idx[j]] + np.uint64(1), np.uint64(plan_step), stream, u[j])
+    offset, velocity = np.empty((m, 2)), np.zeros((m, 2))
+    amp, freq, phase = np.zeros((m, 2, terms)), np.zeros((m, 2, terms)), np.zeros((m, 2, terms))
+    times, shapes = np.empty((m, switches)), np.empty((m, switches + 1, 3))
+    random_plan_rows(u, codes, cst, family, offset, velocity, amp, freq, phase, times, shapes)
+    if not (np.isfinite(offset).all() and np.isfinite(velocity).all() and np.isfinite(amp).all()
+            and np.isfinite(freq).all() and np.isfinite(phase).all()):
+        return NOT_RESTARTED
+    transition = np.full(m, width)
+    q0, rate0 = np.empty((m, 6)), np.empty((m, 6))
+    pose0 = np.empty((m, 3, 3))
+    for j in range(m):
+        if not path_pose(offset, velocity, amp, freq, phase, j, 0.0, q0[j], rate0[j])[0]:
+            return NOT_RESTARTED
+        shape_point(times, shapes, transition, j, 0.0, q0[j], rate0[j])
+        x = inverse(q0[j, 0], q0[j, 1], q0[j, 2], q0[j, 3], q0[j, 4], q0[j, 5])
+        heading = math.pi / 2.0 - q0[j, 2]  # along the path
+        for i in range(3):
+            pose0[j, i, 0], pose0[j, i, 1], pose0[j, i, 2] = x[2 * i], x[2 * i + 1], heading
+    # ---- checked: now write
+    delta = robots.delta
+    for j in range(m):
+        n = idx[j]
+        episodes[n] += np.uint64(1)
+        for i in range(3):
+            delta[n, i, 0], delta[n, i, 1] = 0.0, 0.0
+    start_episodes(idx, seeds, episodes, pose0, np.zeros((m, 3, 2)), nominal, rand, robots.state,
+                   robots.theta, robots.payload_at, robots.payload_factor, robots.coef, robots.steps)
+    p_offset, p_velocity, p_terms, p_times, p_shapes, p_transition, _, index = plans
+    k_all, m_all = p_terms.shape[3], p_times.shape[1]
+    prev_a = sig.prev_action
+    for j in range(m):
+        n = idx[j]
+        for c in range(2):
+            p_offset[n, c], p_velocity[n, c] = offset[j, c], velocity[j, c]
+            for k in range(k_all):  # zero-amplitude padding, as SinusoidPath.padded
+                inside = k < terms
+                p_terms[0, n, c, k] = amp[j, c, k] if inside else 0.0
+                p_terms[1, n, c, k] = freq[j, c, k] if inside else 0.0
+                p_terms[2, n, c, k] = phase[j, c, k] if inside else 0.0
+        for s in range(m_all):  # +inf switches repeating the last shape, as ShapeSchedule.padded
+            p_times[n, s] = times[j, s] if s < switches else np.inf
+        for s in range(m_all + 1):
+            for c in range(3):
+                p_shapes[n, s, c] = shapes[j, min(s, switches), c]
+        p_transition[n] = width
+        index[n, 0], index[n, 1] = -1, 0
+        out.iae_p[n] = out.iae_s[n] = out.itae_p[n] = out.itae_s[n] = 0.0
+        out.sse_p[n] = out.sse_s[n] = out.effort[n] = 0.0
+        for i in range(3):
+            prev_a[n, i, 0], prev_a[n, i, 1] = 0.0, 0.0
+    return RESTARTED

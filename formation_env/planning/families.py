@@ -282,7 +282,7 @@ class RandomPlanSpec:
         from formation_env.planning.kernels import random_plan_rows
 
         count, m = seeds.size, self.num_switches
-        u = uniform(seeds, episodes, _PLAN_STEP, STREAM_RESET, _L_SCHEDULE + m + 3 * (m + 1))
+        u = uniform(seeds, episodes, self.draw_step, STREAM_RESET, self.draw_lanes)
         # the arithmetic per formation, compiled (the numpy form was ~60 small array operations)
         family = np.empty(count, dtype=np.int64)
         offset, velocity = np.empty((count, 2)), np.zeros((count, 2))
@@ -302,8 +302,19 @@ class RandomPlanSpec:
             schedule = ShapeSchedule._trusted(times, shapes, np.full(count, self.transition))
         else:
             schedule = ShapeSchedule(times, shapes, self.transition)
-        return FormationPlan._trusted(path, schedule, self._family_names[family])
+        return FormationPlan._trusted(path, schedule, self.family_names[family])
+
+    #: the draw's step counter on STREAM_RESET, and the sinusoid terms per axis it draws
+    draw_step = _PLAN_STEP
+    num_terms = _SMOOTH_TERMS
+
+    @property
+    def draw_lanes(self) -> int:
+        """Uniforms per formation of the draw."""
+        m = self.num_switches
+        return _L_SCHEDULE + m + 3 * (m + 1)
 
     @cached_property
-    def _family_names(self) -> np.ndarray:
+    def family_names(self) -> np.ndarray:
+        """(F,) str: families by their index in the draw (the kernel's family output)."""
         return np.asarray(self.families, dtype=str)

@@ -1,0 +1,102 @@
+"""The compiled partial reset (kernels.restart_random) is FormationCore.restart's numpy path
+to the bit, is used only where it applies, and changes nothing when it refuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from formation_env.envs import kernels as K
+from formation_env.envs.core import FormationCore
+from formation_env.envs.scenarios import Scenario
+from formation_env.planning import waypoint_trajectory
+
+
+def _run(layer: str, scenario: str, compiled: bool, n: int = 24, steps: int = 160) -> dict:
+    """n formations under fixed random actions, every finished one restarted; all the
+    state a later step reads, and how many restarts took the compiled path."""
+    core = FormationCore(n, scenario=scenario, action_layer=layer, max_cycles=37)  # truncations too
+    used = [0]
+    own = core._restart_compiled
+
+    def counted(idx: np.ndarray) -> bool:
+        done = compiled and own(idx)
+        used[0] += done
+        return done
+
+    core._restart_compiled = counted
+    core.reset(seed=11)
+    rng = np.random.default_rng(5)
+    obs, resets = [], 0
+    for _ in range(steps):
+        core.advance(rng.uniform(-1, 1, (n, 3, 2)))
+        done = core.outputs.terminated | core.outputs.truncated
+        if done.any():
+            resets += int(done.sum())
+            core.restart(indices=np.flatnonzero(done))
+        obs.append(core.obs.copy())
+    ep = core.sim._ep
+    return {"obs": np.array(obs), "signals": core.signals, "state": core.sim._state.copy(),
+            "theta": ep.theta.copy(), "coef": core.sim._coef.copy(), "episode": ep.episode.copy(),
+            "payload": (ep.payload_at.copy(), ep.payload_factor.copy()), "plans": core._plans.arrays,
+            "family": core._plans.family.copy(), "plan_q": core.plan(np.full(n, 3.7))[0],
+            "metrics": core.episode_metrics(), "theta_hat": core.theta_hat,
+            "resets": resets, "compiled": used[0]}
+
+
+def _equal(a: object, b: object) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    if a is None or isinstance(a, (int, float)):
+        return a == b
+    return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=np.asarray(a).dtype.kind == "f")
+
+
+@pytest.mark.parametrize("layer", ["velocity", "compensation", "residual"])
+@pytest.mark.parametrize("scenario", ["train", "train_robots", "test_trajectories"])
+def test_the_compiled_partial_reset_is_the_numpy_path_to_the_bit(layer: str, scenario: str) -> None:
+    fast, slow = _run(layer, scenario, True), _run(layer, scenario, False)
+    assert fast["compiled"] > 0 and slow["compiled"] == 0
+    assert fast["resets"] == slow["resets"] > 0
+    for key in fast:
+        if key != "compiled":
+            assert _equal(fast[key], slow[key]), key
+
+
+def test_it_applies_to_random_plans_without_obstacles_only() -> None:
+    idx = np.array([1])
+    table = Scenario.from_trajectory("table", waypoint_trajectory(
+        np.linspace(0.0, 20.0, 5), np.c_[np.sin(np.linspace(0.0, np.pi, 5)), np.linspace(0.0, 4.0, 5)]))
+    for scenario in ("paper", table, "corridor"):  # fixed, tabulated, obstacles
+        core = FormationCore(2, scenario=scenario)
+        core.reset(seed=0)
+        assert core._restart_compiled(idx) is False
+    core = FormationCore(2, scenario="train")
+    core.reset(seed=0)
+    assert core._restart_compiled(np.zeros(0, np.int64)) is False
+    assert core._restart_compiled(idx) is True
+
+
+def test_a_refused_restart_changes_nothing() -> None:
+    """A plan that is not finite (here: NaN speed bounds) is refused before any write."""
+    core = FormationCore(3, scenario="train")
+    core.reset(seed=2)
+    core.advance(np.zeros((3, 3, 2)))
+    spec = core.scenario._random_spec
+    cst = spec.constants.copy()
+    cst[0] = cst[1] = np.nan  # v_lo, v_hi
+    sim = core.sim
+
+    def state() -> list[np.ndarray]:
+        return [sim._state, sim._ep.episode, sim._ep.theta, sim._ep.step, *core._plans.arrays,
+                core._outputs.iae_p, core._signals.prev_action]
+
+    before = [a.copy() for a in state()]
+    code = K.restart_random(np.array([0, 2]), core._records, spec.draw_lanes, spec.draw_step,
+                            spec.num_terms, spec.num_switches, spec.codes, cst, spec.transition,
+                            sim.randomization.as_array(0.1),
+                            np.broadcast_to(sim.robot.theta, (2, 3, 6)).copy(), np.empty(2, np.int64))
+    assert code == K.NOT_RESTARTED
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(before, state(), strict=True))
