@@ -23,7 +23,8 @@ from formation_env.compensation import COMPENSATORS, Compensator, CompensatorGai
 from formation_env.compensation import make_compensator as compensator_by_name
 from formation_env.control.multilayer import MultiLayerController
 from formation_env.files import atomic_write_text, strict_json
-from formation_env.planning import paper_plan
+from formation_env.planning import FormationPlan, paper_plan
+from formation_env.planning.cluster import ClusterPlan
 from formation_env.robot.params import ActuatorLimits, RobotParams
 from formation_env.sim.simulator import BatchSimulator
 
@@ -50,18 +51,27 @@ class Run:
     theta: np.ndarray | None = None  # (K, 3, 6) the robots' true parameters, where recorded
 
 
-def robot_params(s: PaperSettings) -> RobotParams:
+def robot_params(s: PaperSettings, num_robots: int = 3) -> RobotParams:
     limits = ActuatorLimits() if s.actuator_limits else ActuatorLimits.none()
-    return RobotParams.from_presets(s.robot, a=s.a, limits=limits)
+    return RobotParams.from_presets(s.robot, a=s.a, limits=limits, num_robots=num_robots)
 
 
-def initial_pose(s: PaperSettings) -> np.ndarray:
-    """(3, 3) initial [x, y, psi]: the desired formation at t = 0 moved by initial_offset."""
-    q0 = paper_plan(1, s.shape_transition)(np.zeros(1))[0][0].copy()
+def paper_plan_for(s: PaperSettings, shape: np.ndarray | None = None) -> FormationPlan | ClusterPlan:
+    """The paper's plan (shape None), or its path with the R-robot ``shape`` (q[3:], e.g.
+    :func:`formation_env.geometry.regular_polygon`) held (:class:`ClusterPlan`)."""
+    plan = paper_plan(1, s.shape_transition)
+    return plan if shape is None else ClusterPlan.constant(plan, shape)
+
+
+def initial_pose(s: PaperSettings, shape: np.ndarray | None = None) -> np.ndarray:
+    """(R, 3) initial [x, y, psi]: the desired formation at t = 0 moved by initial_offset
+    (R = 3 and the paper's plan for shape None)."""
+    q0 = paper_plan_for(s, shape)(np.zeros(1))[0][0].copy()
     dx, dy, dpsi = s.initial_offset
     q0[:3] += (dx, dy, dpsi)
-    x0 = geometry.inverse(q0).reshape(3, 2)
-    return np.column_stack([x0, np.zeros(3)])  # heading 0: along the path's initial +x
+    r = q0.size // 2
+    x0 = (geometry.inverse(q0) if r == 3 else geometry.inverse_n(q0)).reshape(r, 2)
+    return np.column_stack([x0, np.zeros(r)])  # heading 0: along the path's initial +x
 
 
 def paper_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compensator:
@@ -80,12 +90,16 @@ def make_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compen
     return paper_compensator(method, s, theta)
 
 
-def simulate(method: str, s: PaperSettings) -> Run:
-    """One of the paper's three simulations."""
-    robot = robot_params(s)
+def simulate(method: str, s: PaperSettings, shape: np.ndarray | None = None) -> Run:
+    """One of the paper's three simulations; with ``shape`` (q[3:] of R >= 3 robots, e.g.
+    :func:`formation_env.geometry.regular_polygon`) the same for R robots of the paper's
+    preset on the paper's path, that shape held (issue 15: the scheme for n robots). Run's
+    arrays then have 2R entries for q and R robots."""
+    plan = paper_plan_for(s, shape)
+    robot = robot_params(s, 3 if shape is None else plan.num_robots)
     sim = BatchSimulator(1, robot, dt=s.dt, substeps=s.substeps)
-    sim.reset(initial_pose(s), seed=0)
-    ctrl = MultiLayerController.for_robot(paper_plan(1, s.shape_transition), s.kappa,
+    sim.reset(initial_pose(s, shape), seed=0)
+    ctrl = MultiLayerController.for_robot(plan, s.kappa,
                                           paper_compensator(method, s, robot.theta), robot, s.dt,
                                           s.clip_vd_dot)
     ctrl.reset(1)

@@ -41,7 +41,14 @@ def robot_velocities(q, q_trig, q_dot_ref, cpsi, spsi, a, v_d):  # pragma: no co
     of psiF; cpsi, spsi (R,): cos and sin of the robots' headings. (J^-1 is the triangle's:
     R = 3; eq. 2 is per robot.)"""
     cb, sb, c, s = q_trig
-    xd = inverse_jacobian_apply_cs(q, q_dot_ref, cb, sb, c, s)
+    point_velocities(inverse_jacobian_apply_cs(q, q_dot_ref, cb, sb, c, s), cpsi, spsi, a, v_d)
+
+
+@inline
+def point_velocities(xd, cpsi, spsi, a, v_d):  # pragma: no cover - compiled
+    """Eq. 2 (K_r^-1) per robot i: the point-of-interest velocity (xd[2 i], xd[2 i + 1])
+    [m/s] to u_d = cos psi x' + sin psi y', w_d = (-sin psi x' + cos psi y') / a_i, into
+    v_d (R, 2); cpsi, spsi (R,): cos, sin of the robots' headings."""
     for i in range(v_d.shape[0]):
         c, s = cpsi[i], spsi[i]
         v_d[i, 0] = c * xd[2 * i] + s * xd[2 * i + 1]
@@ -80,6 +87,13 @@ def velocities_batch(q, q_dot_ref, psi, a, out):  # pragma: no cover - compiled
     for n in range(q.shape[0]):
         trig = math.cos(q[n, 5]), math.sin(q[n, 5]), math.cos(q[n, 2]), math.sin(q[n, 2])
         robot_velocities(q[n], trig, q_dot_ref[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
+
+
+@jit
+def point_velocities_batch(xd, psi, a, out):  # pragma: no cover - compiled
+    """out (N, R, 2) = eq. 2 of xd (N, 2R) at headings psi (N, R) [rad], offsets a (N, R)."""
+    for n in range(xd.shape[0]):
+        point_velocities(xd[n], np.cos(psi[n]), np.sin(psi[n]), a[n], out[n])
 
 
 @jit

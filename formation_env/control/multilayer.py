@@ -64,14 +64,14 @@ class VelocityDifferentiator:
 class LayerSignals:
     """What each layer produced on the last call (for logs, plots and RL observations)."""
 
-    q: np.ndarray  # (N, 6) measured formation pose and shape
-    q_des: np.ndarray  # (N, 6)
-    q_des_dot: np.ndarray  # (N, 6)
-    q_err: np.ndarray  # (N, 6) q_des - q, psi wrapped
-    q_dot_ref: np.ndarray  # (N, 6) eq. 6
-    v_d: np.ndarray  # (N, 3, 2) desired robot velocities
-    v_d_dot: np.ndarray  # (N, 3, 2)
-    v_ref: np.ndarray  # (N, 3, 2) sent to the robots
+    q: np.ndarray  # (N, 2R) measured formation pose and shape (2R = 6: the paper's triangle)
+    q_des: np.ndarray  # (N, 2R)
+    q_des_dot: np.ndarray  # (N, 2R)
+    q_err: np.ndarray  # (N, 2R) q_des - q, psi wrapped
+    q_dot_ref: np.ndarray  # (N, 2R) eq. 6
+    v_d: np.ndarray  # (N, R, 2) desired robot velocities
+    v_d_dot: np.ndarray  # (N, R, 2)
+    v_ref: np.ndarray  # (N, R, 2) sent to the robots
 
 
 class MultiLayerController:
@@ -119,8 +119,9 @@ class MultiLayerController:
 
     def desired_velocities(self, t: np.ndarray, pose: np.ndarray) -> LayerSignals:
         """Run planning, control layer and conversion (everything above compensation)."""
-        x = pose[..., :2].reshape(pose.shape[0], 2 * NUM_ROBOTS)  # the triangle's x of eqs. 3-5
-        q = geometry.forward(x, check=False)
+        r = pose.shape[1]  # R robots: the triangle's x of eqs. 3-5, then the followers'
+        x = pose[..., :2].reshape(pose.shape[0], 2 * r)
+        q = geometry.forward(x, check=False) if r == NUM_ROBOTS else geometry.forward_n(x, check=False)
         q_des, q_des_dot = self.plan(t)
         q_dot_ref = self.control(q, q_des, q_des_dot)
         v_d = robot_velocities(q, q_dot_ref, pose[..., 2], self.a)

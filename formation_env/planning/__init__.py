@@ -72,6 +72,7 @@ from formation_env.planning.families import _SMOOTH_FREQ as _SMOOTH_FREQ
 from formation_env.planning.families import _SMOOTH_SLOPE as _SMOOTH_SLOPE
 from formation_env.planning.families import _SMOOTH_TERMS as _SMOOTH_TERMS
 from formation_env.planning.families import circle_plan, lemniscate_plan, line_plan, paper_plan, random_plan
+from formation_env.planning.cluster import ClusterPlan
 from formation_env.planning.paths import SinusoidPath
 from formation_env.planning.plans import GRID_SNAP, FormationPlan, PlanTable, TrajectoryTable
 from formation_env.planning.registry import PLAN_NAMES, PLANS, make_plan
@@ -93,6 +94,7 @@ __all__ = [
     "PAPER_SWITCH_TIMES",
     "PLAN_NAMES",
     "PLANS",
+    "ClusterPlan",
     "FormationPlan",
     "PlanTable",
     "ShapeSchedule",

@@ -1,0 +1,79 @@
+"""The paper's scheme for R robots (issue 15): IAE per robot vs R on the paper's path.
+
+    python benchmarks/robots_baseline.py [--robots 3 4 6 8 12] [--side 0.5 1.0] [--json F]
+
+Each run is ``baselines.reproduce.simulate(method, PaperSettings(), shape)``: the paper's
+robots (Pioneer 3-DX with laser, a = 0.2 m, its actuator limits), kappa, compensator
+gains and 40 % wrong estimates, on the paper's path (x = 0.2 t, y = 4 cos(pi t / 30), 60 s),
+with R robots at the vertices of a regular R-gon of the given side held for the whole run
+(the paper's shape change has no R-robot counterpart; at R = 3 the 1 m polygon is the
+paper's initial shape [1, 1, pi/3]). Started in the desired formation at rest.
+
+Printed per (R, side, compensation layer): IAE_P and IAE_S (baselines.metrics, the norm of
+the pose error and of all 2R - 3 shape coordinates), the IAE of each robot's point of
+interest against its desired point K^-1(q_des) (Ts sum_k ||h_i - h_i,des|| [m s]; mean and
+worst over the robots), and the share of samples where some robot's command |u_ref| is at
+or above u_max (0.75 m/s: the robot cannot follow).
+Deterministic: no noise, one formation each (the numbers are the same on every run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from baselines.paper_config import PaperSettings
+from baselines.reproduce import METHODS, robot_params, simulate
+from formation_env import geometry
+from formation_env.files import atomic_write_text
+
+
+def polygon(robots: int, side: float) -> np.ndarray:
+    """q[3:] of a regular R-gon of the given side [m]."""
+    return geometry.regular_polygon(robots, side / (2.0 * np.sin(np.pi / robots)))
+
+
+def row(method: str, robots: int, side: float, s: PaperSettings) -> dict:
+    """One run's figures (see the module docstring)."""
+    run = simulate(method, s, polygon(robots, side))
+    k = run.t.size
+    desired = geometry.inverse_n(run.q_des).reshape(k, robots, 2)
+    err = np.linalg.norm(run.positions.reshape(k, robots, 2) - desired, axis=-1)
+    per_robot = s.dt * err.sum(0)
+    u_max = robot_params(s, robots).limits.u_max
+    saturated = np.mean(np.any(np.abs(run.v_ref[..., 0]) >= u_max, axis=-1))  # asked for more than u_max
+    return {"robots": robots, "side": side, "method": method, **run.metrics,
+            "iae_robot_mean": float(per_robot.mean()), "iae_robot_max": float(per_robot.max()),
+            "u_saturated": float(saturated)}
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--robots", type=int, nargs="+", default=[3, 4, 6, 8, 12])
+    p.add_argument("--side", type=float, nargs="+", default=[1.0, 0.5], help="polygon side [m]")
+    p.add_argument("--json", help="also write the rows here")
+    args = p.parse_args(argv)
+    s = PaperSettings()
+    rows = []
+    start = time.perf_counter()
+    print("R robots, regular polygon, paper's path (60 s); IAE [m s] (P, S: also rad s)")
+    print(f"  {'R':>3} {'side':>5} {'method':<9} {'IAE_P':>7} {'IAE_S':>8} {'IAE/robot':>10} "
+          f"{'worst':>7} {'u at max':>9}")
+    for side in args.side:
+        for robots in args.robots:
+            for method in METHODS:
+                r = row(method, robots, side, s)
+                rows.append(r)
+                print(f"  {robots:>3} {side:>5.2f} {method:<9} {r['IAE_P']:7.2f} {r['IAE_S']:8.2f} "
+                      f"{r['iae_robot_mean']:10.2f} {r['iae_robot_max']:7.2f} {100 * r['u_saturated']:8.1f}%",
+                      flush=True)
+    print(f"({time.perf_counter() - start:.1f} s)")
+    if args.json:
+        atomic_write_text(args.json, json.dumps({"settings": s.as_dict(), "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
