@@ -21,16 +21,20 @@ def trajectory_panel(ax, run, every: float = 6.0, legend: bool = True) -> None:
     :class:`baselines.reproduce.Run`)."""
     from formation_env import geometry
 
-    x_des = geometry.inverse(run.q_des, check=False)
+    r = run.q_des.shape[1] // 2  # R robots (3: the paper's triangle)
+    x_des = geometry.inverse(run.q_des, check=False) if r == 3 else geometry.inverse_n(run.q_des, check=False)
     ax.plot(run.q_des[:, 0], run.q_des[:, 1], color="0.6", lw=1.0, label="desired centroid")
-    for i, c in enumerate(("C0", "C1", "C2")):
-        ax.plot(run.positions[:, 2 * i], run.positions[:, 2 * i + 1], color=c, lw=0.9,
+    for i in range(r):
+        ax.plot(run.positions[:, 2 * i], run.positions[:, 2 * i + 1], color=f"C{i % 10}", lw=0.9,
                 label=f"R{i + 1}")
     step = max(1, int(round(every / (run.t[1] - run.t[0]))))
     for k in range(0, len(run.t), step):
-        d = x_des[k].reshape(3, 2)
-        ax.fill(d[:, 0], d[:, 1], color="0.75", alpha=0.6, lw=0)
-        a = np.vstack([run.positions[k].reshape(3, 2), run.positions[k, :2]])
+        d = x_des[k].reshape(r, 2)
+        # the outline: the triangle R1 R2 R3, or the desired points' convex hull (R > 3),
+        # the actual robots joined in the same order
+        order = np.arange(3) if r == 3 else _hull(d)
+        ax.fill(d[order, 0], d[order, 1], color="0.75", alpha=0.6, lw=0)
+        a = run.positions[k].reshape(r, 2)[np.r_[order, order[0]]]
         ax.plot(a[:, 0], a[:, 1], "k--", lw=0.8)
     ax.fill([], [], color="0.75", alpha=0.6, label="desired formation")
     ax.plot([], [], "k--", lw=0.8, label="actual formation")
@@ -41,12 +45,35 @@ def trajectory_panel(ax, run, every: float = 6.0, legend: bool = True) -> None:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
 
 
+def _hull(points: np.ndarray) -> np.ndarray:
+    """Indices of the convex hull of (M, 2) points, counter-clockwise (Andrew's monotone chain)."""
+    idx = sorted(range(len(points)), key=lambda i: (points[i, 0], points[i, 1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        (ox, oy), (ax_, ay), (bx, by) = points[o], points[a], points[b]
+        return (ax_ - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+    chain: list[int] = []
+    for part in (idx, idx[::-1]):  # lower, then upper hull
+        start = len(chain)
+        for i in part:
+            while len(chain) >= start + 2 and cross(chain[-2], chain[-1], i) <= 0:
+                chain.pop()
+            chain.append(i)
+        chain.pop()  # each part's last point starts the other
+    return np.array(chain)
+
+
 def error_panels(axes, run) -> None:
-    """Fig. 3 (b, d): the pose and the shape errors of ``run`` over time, one panel each."""
+    """Fig. 3 (b, d): the pose and the shape errors of ``run`` over time, one panel each
+    (R > 3 robots: the shape panel adds each follower's |d_k error|)."""
     names = [("x_F", "m"), ("y_F", "m"), ("psi_F", "rad"), ("p_F", "m"), ("q_F", "m"), ("beta_F", "rad")]
     for j, (n, unit) in enumerate(names):
         ax = axes[0] if j < 3 else axes[1]
         ax.plot(run.t, run.q_err[:, j], lw=1.0, label=f"{n} error [{unit}]")
+    for k in range(4, run.q_err.shape[1] // 2 + 1):
+        e = run.q_err[:, 2 * k - 2:2 * k]
+        axes[1].plot(run.t, np.hypot(e[:, 0], e[:, 1]), lw=0.8, label=f"|d_{k} error| [m]")
     for ax, title in zip(axes, ("pose errors", "shape errors"), strict=True):
         ax.axhline(0, color="0.5", lw=0.5)
         ax.set_title(title, fontsize=9)

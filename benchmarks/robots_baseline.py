@@ -1,6 +1,6 @@
 """The paper's scheme for R robots (issue 15): IAE per robot vs R on the paper's path.
 
-    python benchmarks/robots_baseline.py [--robots 3 4 6 8 12] [--side 0.5 1.0] [--json F]
+    python benchmarks/robots_baseline.py [--robots 3 4 6 8 12] [--side 1.0 0.5] [--json F] [--figures DIR]
 
 Each run is ``baselines.reproduce.simulate(method, PaperSettings(), shape)``: the paper's
 robots (Pioneer 3-DX with laser, a = 0.2 m, its actuator limits), kappa, compensator
@@ -15,6 +15,7 @@ interest against its desired point K^-1(q_des) (Ts sum_k ||h_i - h_i,des|| [m s]
 worst over the robots), and the share of samples where some robot's command |u_ref| is at
 or above u_max (0.75 m/s: the robot cannot follow).
 Deterministic: no noise, one formation each (the numbers are the same on every run).
+``--figures DIR``: Fig. 3's two panels (trajectory, errors) of every adaptive run (matplotlib).
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
 from baselines.paper_config import PaperSettings
-from baselines.reproduce import METHODS, robot_params, simulate
+from baselines.reproduce import METHODS, Run, robot_params, simulate
 from formation_env import geometry
 from formation_env.files import atomic_write_text
 
@@ -36,8 +38,8 @@ def polygon(robots: int, side: float) -> np.ndarray:
     return geometry.regular_polygon(robots, side / (2.0 * np.sin(np.pi / robots)))
 
 
-def row(method: str, robots: int, side: float, s: PaperSettings) -> dict:
-    """One run's figures (see the module docstring)."""
+def row(method: str, robots: int, side: float, s: PaperSettings) -> tuple[dict, Run]:
+    """One run's figures (see the module docstring), and the run."""
     run = simulate(method, s, polygon(robots, side))
     k = run.t.size
     desired = geometry.inverse_n(run.q_des).reshape(k, robots, 2)
@@ -47,7 +49,7 @@ def row(method: str, robots: int, side: float, s: PaperSettings) -> dict:
     saturated = np.mean(np.any(np.abs(run.v_ref[..., 0]) >= u_max, axis=-1))  # asked for more than u_max
     return {"robots": robots, "side": side, "method": method, **run.metrics,
             "iae_robot_mean": float(per_robot.mean()), "iae_robot_max": float(per_robot.max()),
-            "u_saturated": float(saturated)}
+            "u_saturated": float(saturated)}, run
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -55,6 +57,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--robots", type=int, nargs="+", default=[3, 4, 6, 8, 12])
     p.add_argument("--side", type=float, nargs="+", default=[1.0, 0.5], help="polygon side [m]")
     p.add_argument("--json", help="also write the rows here")
+    p.add_argument("--figures", help="write the adaptive runs' trajectory and error figures (PNG) here")
     args = p.parse_args(argv)
     s = PaperSettings()
     rows = []
@@ -65,8 +68,15 @@ def main(argv: list[str] | None = None) -> None:
     for side in args.side:
         for robots in args.robots:
             for method in METHODS:
-                r = row(method, robots, side, s)
+                r, run = row(method, robots, side, s)
                 rows.append(r)
+                if args.figures and method == "adaptive":
+                    from baselines.figures import write_episode
+
+                    name = f"r{robots}_side{side:g}"
+                    write_episode(run, f"with adaptive compensation, R = {robots}, {side:g} m sides",
+                                  Path(args.figures) / f"{name}_trajectory.png",
+                                  Path(args.figures) / f"{name}_errors.png")
                 print(f"  {robots:>3} {side:>5.2f} {method:<9} {r['IAE_P']:7.2f} {r['IAE_S']:8.2f} "
                       f"{r['iae_robot_mean']:10.2f} {r['iae_robot_max']:7.2f} {100 * r['u_saturated']:8.1f}%",
                       flush=True)

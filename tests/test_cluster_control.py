@@ -135,3 +135,14 @@ def test_the_robots_benchmark_runs(tmp_path: Path) -> None:
                                                           (5, "none"), (5, "fixed"), (5, "adaptive")]
     direct = simulate("adaptive", PaperSettings(), robots_baseline.polygon(5, 1.0)).metrics
     assert rows[-1]["IAE_P"] == direct["IAE_P"] and rows[-1]["IAE_S"] == direct["IAE_S"]
+
+
+def test_the_figures_draw_r_robots(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from baselines.figures import _hull, write_episode
+
+    square = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
+    assert sorted(_hull(square).tolist()) == [0, 1, 2, 4]  # the inner point is not on it
+    run = simulate("adaptive", PaperSettings(), geometry.regular_polygon(5, 0.6))
+    paths = write_episode(run, "R = 5", tmp_path / "t.png", tmp_path / "e.png")
+    assert all(p.stat().st_size > 10_000 for p in paths)

@@ -48,6 +48,7 @@ Submodules (everything public is re-exported here: import from ``formation_env.p
 
 from __future__ import annotations
 
+from formation_env.planning.cluster import ClusterPlan
 from formation_env.planning.constants import FAMILIES, MIN_PATH_SPEED
 
 # Private, re-exported only because tests/test_throughput_round2.py reads them as
@@ -72,7 +73,6 @@ from formation_env.planning.families import _SMOOTH_FREQ as _SMOOTH_FREQ
 from formation_env.planning.families import _SMOOTH_SLOPE as _SMOOTH_SLOPE
 from formation_env.planning.families import _SMOOTH_TERMS as _SMOOTH_TERMS
 from formation_env.planning.families import circle_plan, lemniscate_plan, line_plan, paper_plan, random_plan
-from formation_env.planning.cluster import ClusterPlan
 from formation_env.planning.paths import SinusoidPath
 from formation_env.planning.plans import GRID_SNAP, FormationPlan, PlanTable, TrajectoryTable
 from formation_env.planning.registry import PLAN_NAMES, PLANS, make_plan
