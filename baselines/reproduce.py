@@ -56,14 +56,17 @@ def robot_params(s: PaperSettings, num_robots: int = 3) -> RobotParams:
     return RobotParams.from_presets(s.robot, a=s.a, limits=limits, num_robots=num_robots)
 
 
-def paper_plan_for(s: PaperSettings, shape: np.ndarray | None = None) -> FormationPlan | ClusterPlan:
-    """The paper's plan (shape None), or its path with the R-robot ``shape`` (q[3:], e.g.
-    :func:`formation_env.geometry.regular_polygon`) held (:class:`ClusterPlan`)."""
+def paper_plan_for(s: PaperSettings,
+                   shape: np.ndarray | ClusterPlan | None = None) -> FormationPlan | ClusterPlan:
+    """The paper's plan (shape None), its path with the R-robot ``shape`` (q[3:], e.g.
+    :func:`formation_env.geometry.regular_polygon`) held, or a ClusterPlan as given."""
+    if isinstance(shape, ClusterPlan):
+        return shape
     plan = paper_plan(1, s.shape_transition)
     return plan if shape is None else ClusterPlan.constant(plan, shape)
 
 
-def initial_pose(s: PaperSettings, shape: np.ndarray | None = None) -> np.ndarray:
+def initial_pose(s: PaperSettings, shape: np.ndarray | ClusterPlan | None = None) -> np.ndarray:
     """(R, 3) initial [x, y, psi]: the desired formation at t = 0 moved by initial_offset
     (R = 3 and the paper's plan for shape None)."""
     q0 = paper_plan_for(s, shape)(np.zeros(1))[0][0].copy()
@@ -90,11 +93,11 @@ def make_compensator(method: str, s: PaperSettings, theta: np.ndarray) -> Compen
     return paper_compensator(method, s, theta)
 
 
-def simulate(method: str, s: PaperSettings, shape: np.ndarray | None = None) -> Run:
+def simulate(method: str, s: PaperSettings, shape: np.ndarray | ClusterPlan | None = None) -> Run:
     """One of the paper's three simulations; with ``shape`` (q[3:] of R >= 3 robots, e.g.
     :func:`formation_env.geometry.regular_polygon`) the same for R robots of the paper's
-    preset on the paper's path, that shape held (issue 15: the scheme for n robots). Run's
-    arrays then have 2R entries for q and R robots."""
+    preset on the paper's path, that shape held, or on a ClusterPlan's (issue 15: the scheme
+    for n robots). Run's arrays then have 2R entries for q and R robots."""
     plan = paper_plan_for(s, shape)
     robot = robot_params(s, 3 if shape is None else plan.num_robots)
     sim = BatchSimulator(1, robot, dt=s.dt, substeps=s.substeps)

@@ -146,3 +146,50 @@ def test_the_figures_draw_r_robots(tmp_path: Path) -> None:
     run = simulate("adaptive", PaperSettings(), geometry.regular_polygon(5, 0.6))
     paths = write_episode(run, "R = 5", tmp_path / "t.png", tmp_path / "e.png")
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_followers_change_place_as_the_triangle_changes_shape() -> None:
+    """ClusterPlan.scheduled: steps at the switch times (right-continuous, rate 0) and, with
+    a transition, the smoothstep whose rate is the finite difference of the places."""
+    a, b = geometry.regular_polygon(5, 0.6), geometry.wedge(5, 0.7, np.pi / 12)
+    step = ClusterPlan.scheduled(paper_plan(1), (14.0, 46.0), [a, b, a])
+    for t, expected in ((13.9, a), (14.0, b), (45.9, b), (46.0, a)):
+        q, rate = step(t)
+        np.testing.assert_allclose(q[0, 3:], expected, rtol=0, atol=1e-15)  # a + (b - a): rounding
+        np.testing.assert_array_equal(rate[0, 6:], 0.0)
+    smooth = ClusterPlan.scheduled(paper_plan(1), (14.0, 46.0), [a, b, a], transition=6.0)
+    h = 1e-5
+    for t in (12.0, 13.5, 14.0, 16.0, 44.0):
+        q, rate = smooth(t)
+        fd = (smooth(t + h)[0] - smooth(t - h)[0]) / (2 * h)
+        np.testing.assert_allclose(rate[0, 3:], fd[0, 3:], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(smooth(30.0)[0][0, 3:], b, rtol=0, atol=1e-15)
+
+
+def test_the_followers_blend_is_the_shape_schedules_own() -> None:
+    """blend_batch and shape_point share switch_weight: three columns scheduled by each give
+    the same bits."""
+    from formation_env.planning.kernels import blend_batch
+    from formation_env.planning.shapes import ShapeSchedule
+
+    rng = np.random.default_rng(4)
+    times = np.sort(rng.uniform(5, 50, (6, 3)), axis=1) + np.arange(3) * 8.0
+    shapes = np.column_stack([rng.uniform(0.5, 2, (24, 2)), rng.uniform(0.3, 2.5, 24)]).reshape(6, 4, 3)
+    for transition in (0.0, 4.0):
+        sched = ShapeSchedule(times, shapes, transition)
+        t = rng.uniform(0, 80, 6)
+        s, rate = sched(t)
+        out, out_rate = np.empty((6, 3)), np.empty((6, 3))
+        blend_batch(sched.times, sched.shapes, sched.transition, t, out, out_rate)
+        np.testing.assert_array_equal(out, s)
+        np.testing.assert_array_equal(out_rate, rate)
+
+
+def test_every_held_shape_is_checked_for_coinciding_robots() -> None:
+    a = geometry.regular_polygon(4, 0.6)
+    bad = a.copy()
+    bad[3:5] = [0.0, 0.0]  # the follower on the centroid of an isosceles triangle: fine
+    ClusterPlan.scheduled(paper_plan(1), (14.0,), [a, bad])
+    front = np.r_[1.0, 1.0, np.pi / 3, 0.0, np.sqrt(3) / 3]  # the follower on R1
+    with pytest.raises(ConfigError, match="robots 1 and 4 coincide .* at shape 1"):
+        ClusterPlan.scheduled(paper_plan(1), (14.0,), [np.r_[1.0, 1.0, np.pi / 3, 0.0, -1.0], front])

@@ -3,23 +3,26 @@
 A :class:`ClusterPlan` is the paper's plan for the leading triangle (any
 :class:`~formation_env.planning.FormationPlan`: its path, heading and shape schedule,
 eqs. 3-6) and, for each further robot k = 4..R, its place d_k = (lateral, longitudinal) [m]
-in the triangle's frame (:mod:`formation_env.geometry.cluster`), held constant. So q_des
-has 2R entries and q_des_dot's follower entries are 0: the followers move with the
-triangle's centroid and heading.
+in the triangle's frame (:mod:`formation_env.geometry.cluster`). The followers change
+place when the triangle changes shape, at the same switch times and with the same step or
+smoothstep (one place per shape of the triangle's schedule), so the whole R-robot shape
+changes as the paper's triangle does; q_des has 2R entries.
 
-:meth:`ClusterPlan.constant` builds one from a path and one of the geometry's shape
-families (regular polygon, line abreast, wedge, column: ``q[3:]`` of R robots), the shape
-held for the whole run.
+:meth:`ClusterPlan.constant` holds one R-robot shape (one of the geometry's families:
+regular polygon, line abreast, wedge, column, as ``q[3:]``); :meth:`ClusterPlan.scheduled`
+switches between several.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from itertools import combinations
 
 import numpy as np
 
 from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import MIN_DISTANCE, inverse_n
+from formation_env.planning._args import _times
 from formation_env.planning.plans import FormationPlan
 from formation_env.planning.shapes import ShapeSchedule
 from formation_env.validation import as_finite_array
@@ -31,40 +34,53 @@ class ClusterPlan:
     """q_des(t), q_des_dot(t) of R >= 3 robots: the triangle's plan and the followers' d_k.
 
     Args:
-        plan: the leading triangle's plan (N formations).
-        followers: (R - 3, 2) or (N, R - 3, 2) [m]: robot k's (lateral, longitudinal) place
-            relative to the triangle's centroid, in its frame (lateral to the right of the
-            heading). R - 3 = 0 is the paper's formation.
+        plan: the leading triangle's plan (N formations, M shape switches).
+        followers: [m] robot k's (lateral, longitudinal) place relative to the triangle's
+            centroid, in its frame (lateral to the right of the heading): (R - 3, 2) or
+            (N, R - 3, 2) held, or (N, M + 1, R - 3, 2), one per shape of the plan's schedule
+            (blended as that schedule blends its shapes). R - 3 = 0 is the paper's formation.
     Raises:
         ConfigError: followers of the wrong shape or not finite, or a formation in which two
-            robots would coincide (closer than MIN_DISTANCE) at one of the plan's shapes.
+            robots would coincide (closer than MIN_DISTANCE) at one of the held shapes (a
+            transition between two shapes is not checked).
     """
 
     def __init__(self, plan: FormationPlan, followers: object) -> None:
         if not isinstance(plan, FormationPlan):
             raise ConfigError(f"plan must be a FormationPlan, got {type(plan).__name__}")
         d = _config_array(followers, "followers")
-        n = plan.num_formations
+        n, held = plan.num_formations, plan.shape.num_switches + 1
         if d.ndim == 2:
-            d = np.broadcast_to(d, (n, *d.shape))
-        if d.ndim != 3 or d.shape[0] != n or d.shape[2] != 2:
-            raise ConfigError(f"followers must have shape (R - 3, 2) or ({n}, R - 3, 2), got {d.shape}")
+            d = d[None]
+        if d.ndim == 3:
+            d = d[:, None]
+        if d.ndim != 4 or d.shape[0] not in (1, n) or d.shape[1] not in (1, held) or d.shape[3] != 2:
+            raise ConfigError(f"followers must have shape (R - 3, 2), ({n}, R - 3, 2) or "
+                              f"({n}, {held}, R - 3, 2), got {np.shape(followers)}")
         self.plan = plan
-        self.followers = np.ascontiguousarray(d)
+        self.followers = np.ascontiguousarray(np.broadcast_to(d, (n, held, *d.shape[2:])))
         self.followers.setflags(write=False)
         self._check_spacing()
 
     @classmethod
     def constant(cls, plan: FormationPlan, shape: object) -> ClusterPlan:
-        """``plan``'s path (and family names) with the R-robot shape ``shape`` held:
+        """``plan``'s path (and family names) with the R-robot ``shape`` held:
         (2R - 3,) = [pF, qF, betaF, d_4, ..., d_R], e.g. :func:`formation_env.geometry.regular_polygon`."""
-        s = _config_array(shape, "shape")
-        if s.ndim != 1 or s.size < 3 or (s.size - 3) % 2:
-            raise ConfigError(f"shape must be [pF, qF, betaF, d_4 ... d_R] (2R - 3 values), got shape "
-                              f"{s.shape}")
+        return cls.scheduled(plan, [], [shape])
+
+    @classmethod
+    def scheduled(cls, plan: FormationPlan, times: Sequence[float], shapes: object,
+                  transition: float = 0.0) -> ClusterPlan:
+        """``plan``'s path with R-robot shapes (M + 1, 2R - 3) switched at ``times`` (M,) [s]
+        (transition [s]: 0 a step, as the paper's, else a smoothstep; ShapeSchedule's rules)."""
+        s = _config_array(shapes, "shapes")
+        if s.ndim != 2 or s.shape[1] < 3 or (s.shape[1] - 3) % 2:
+            raise ConfigError(f"shapes must be (M + 1) rows of [pF, qF, betaF, d_4 ... d_R] (2R - 3 "
+                              f"values), got shape {s.shape}")
         n = plan.num_formations
-        schedule = ShapeSchedule(np.zeros((n, 0)), np.tile(s[:3], (n, 1, 1)), 0.0)
-        return cls(FormationPlan(plan.path, schedule, plan.family), s[3:].reshape(-1, 2))
+        schedule = ShapeSchedule.tile(times, s[:, :3], n, transition)
+        followers = s[None, :, 3:].reshape(1, s.shape[0], (s.shape[1] - 3) // 2, 2)
+        return cls(FormationPlan(plan.path, schedule, plan.family), followers)
 
     @property
     def num_formations(self) -> int:
@@ -73,35 +89,39 @@ class ClusterPlan:
     @property
     def num_robots(self) -> int:
         """R."""
-        return 3 + self.followers.shape[1]
+        return 3 + self.followers.shape[2]
 
     def __call__(self, t: object) -> tuple[np.ndarray, np.ndarray]:
         """q_des (N, 2R) and q_des_dot (N, 2R) at t (N,) or scalar [s]: the triangle's
-        plan (FormationPlan.__call__, the same checks), then the followers' d_k (rate 0)."""
+        plan (FormationPlan.__call__, the same checks), then the followers' d_k and rates."""
+        from formation_env.planning.kernels import blend_batch
+
         q3, rate3 = self.plan(t)
-        n, f = q3.shape[0], self.followers.shape[1]
-        q = np.concatenate([q3, self.followers.reshape(n, 2 * f)], axis=1)
-        rate = np.concatenate([rate3, np.zeros((n, 2 * f))], axis=1)
-        return q, rate
+        n, f = q3.shape[0], self.followers.shape[2]
+        if f == 0:  # the paper's triangle
+            return q3, rate3
+        d, d_rate = np.empty((n, 2 * f)), np.empty((n, 2 * f))
+        shape = self.plan.shape
+        blend_batch(shape.times, self.followers.reshape(n, -1, 2 * f), shape.transition,
+                    _times(t, n), d, d_rate)
+        return np.concatenate([q3, d], axis=1), np.concatenate([rate3, d_rate], axis=1)
 
     def _check_spacing(self) -> None:
-        """Every pair of robots >= MIN_DISTANCE apart at each shape the triangle's schedule
-        holds (the followers' frame moves with it; a transition passes between two of them)."""
+        """Every pair of robots >= MIN_DISTANCE apart at each shape the schedule holds."""
         shapes = self.plan.shape.shapes  # (N, M + 1, 3)
-        n, m1 = shapes.shape[:2]
-        f = self.followers.shape[1]
+        n, held, f = self.followers.shape[:3]
         if f == 0:
             return
-        q = np.zeros((n, m1, 6 + 2 * f))
+        q = np.zeros((n, held, 6 + 2 * f))
         q[..., 3:6] = shapes
-        q[..., 6:] = self.followers.reshape(n, 1, 2 * f)
-        x = inverse_n(q, check=False).reshape(n, m1, 3 + f, 2)
+        q[..., 6:] = self.followers.reshape(n, held, 2 * f)
+        x = inverse_n(q, check=False).reshape(n, held, 3 + f, 2)
         for i, j in combinations(range(3 + f), 2):
             gap = np.linalg.norm(x[..., i, :] - x[..., j, :], axis=-1)
             if np.any(gap < MIN_DISTANCE):
-                k, s = np.unravel_index(int(np.argmin(gap)), gap.shape)
-                raise ConfigError(f"robots {i + 1} and {j + 1} coincide ({gap[k, s]:.3g} m apart < "
-                                  f"{MIN_DISTANCE} m) in formation {k} at shape {s} of its schedule")
+                k, m = np.unravel_index(int(np.argmin(gap)), gap.shape)
+                raise ConfigError(f"robots {i + 1} and {j + 1} coincide ({gap[k, m]:.3g} m apart < "
+                                  f"{MIN_DISTANCE} m) in formation {k} at shape {m} of its schedule")
 
 
 def _config_array(value: object, name: str) -> np.ndarray:

@@ -105,16 +105,22 @@ def shape_point(times, shapes, transition, n, t, q, qdot):  # pragma: no cover -
         q[3 + j] = shapes[n, 0, j]
         qdot[3 + j] = 0.0
     for m in range(times.shape[1]):
-        since = t - times[n, m]  # -inf for padding (+inf switch times)
-        if width > 0.0:
-            weight, slope = smoothstep(min(max(since * inv_width + 0.5, 0.0), 1.0))
-            rate = slope * inv_width
-        else:
-            weight, rate = (1.0 if since >= 0.0 else 0.0), 0.0
+        weight, rate = switch_weight(t - times[n, m], width, inv_width)  # -inf: padding (+inf times)
         for j in range(3):
             delta = shapes[n, m + 1, j] - shapes[n, m, j]
             q[3 + j] += weight * delta
             qdot[3 + j] += rate * delta
+
+
+@inline
+def switch_weight(since, width, inv_width):  # pragma: no cover - compiled
+    """How far a schedule has moved across one switch ``since`` [s] after its time, and the
+    rate [1/s]: a right-continuous step (width 0) or the smoothstep of ``width`` [s]
+    centred on it (inv_width = 1 / width)."""
+    if width > 0.0:
+        weight, slope = smoothstep(min(max(since * inv_width + 0.5, 0.0), 1.0))
+        return weight, slope * inv_width
+    return (1.0 if since >= 0.0 else 0.0), 0.0
 
 
 @inline
@@ -235,6 +241,26 @@ def pose_batch(offset, velocity, amp, freq, phase, t, q, qdot):  # pragma: no co
 def shape_batch(times, shapes, transition, t, q, qdot):  # pragma: no cover
     for n in range(t.shape[0]):
         shape_point(times, shapes, transition, n, t[n], q[n], qdot[n])
+
+
+@jit
+def blend_batch(times, values, transition, t, out, rate):  # pragma: no cover
+    """Any columns scheduled as :func:`shape_point` schedules the shape: out (N, K) =
+    values[:, 0] + sum_m w_m(t) (values[:, m + 1] - values[:, m]) and its rate, from
+    times (N, M), values (N, M + 1, K), transition (N,) [s], t (N,) [s] (the R-robot plan's
+    followers)."""
+    for n in range(t.shape[0]):
+        width = transition[n]
+        inv_width = 1.0 / width if width > 0.0 else 0.0
+        for j in range(values.shape[2]):
+            out[n, j] = values[n, 0, j]
+            rate[n, j] = 0.0
+        for m in range(times.shape[1]):
+            weight, r = switch_weight(t[n] - times[n, m], width, inv_width)
+            for j in range(values.shape[2]):
+                delta = values[n, m + 1, j] - values[n, m, j]
+                out[n, j] += weight * delta
+                rate[n, j] += r * delta
 
 
 @jit
