@@ -6,8 +6,8 @@ Each run is ``baselines.reproduce.simulate(method, PaperSettings(), shape)``: th
 robots (Pioneer 3-DX with laser, a = 0.2 m, its actuator limits), kappa, compensator
 gains and 40 % wrong estimates, on the paper's path (x = 0.2 t, y = 4 cos(pi t / 30), 60 s),
 with R robots at the vertices of a regular R-gon of the given side held for the whole run
-(the paper's shape change has no R-robot counterpart; at R = 3 the 1 m polygon is the
-paper's initial shape [1, 1, pi/3]). Started in the desired formation at rest.
+(at R = 3 the 1 m polygon is the paper's initial shape [1, 1, pi/3]; the paper's shape change
+for R robots: ``--change``). Started in the desired formation at rest.
 
 Printed per (R, side, compensation layer): IAE_P and IAE_S (baselines.metrics, the norm of
 the pose error and of all 2R - 3 shape coordinates), the IAE of each robot's point of

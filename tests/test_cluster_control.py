@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from baselines.paper_config import PaperSettings
 from baselines.reproduce import simulate
-from formation_env import ConfigError, geometry
+from formation_env import ConfigError, InputError, geometry
 from formation_env.control.law import FormationController, formation_error, robot_velocities
 from formation_env.planning import line_plan, paper_plan
 from formation_env.planning.cluster import ClusterPlan
@@ -74,7 +74,7 @@ def test_follower_gains_default_saturate_and_are_checked() -> None:
     for bad in (0.0, -1.0, np.nan):
         with pytest.raises(ConfigError, match="follower_kappa"):
             FormationController(follower_kappa=bad)
-    with pytest.raises(ConfigError, match="2R >= 6"):
+    with pytest.raises(InputError, match="2R >= 6"):
         formation_error(np.zeros(7), np.zeros(7))
 
 
@@ -193,3 +193,25 @@ def test_every_held_shape_is_checked_for_coinciding_robots() -> None:
     front = np.r_[1.0, 1.0, np.pi / 3, 0.0, np.sqrt(3) / 3]  # the follower on R1
     with pytest.raises(ConfigError, match="robots 1 and 4 coincide .* at shape 1"):
         ClusterPlan.scheduled(paper_plan(1), (14.0,), [np.r_[1.0, 1.0, np.pi / 3, 0.0, -1.0], front])
+
+
+def test_a_one_formation_cluster_plan_evaluates_along_a_time_grid() -> None:
+    a, b = geometry.regular_polygon(4, 0.6), geometry.regular_polygon(4, 0.7)
+    cp = ClusterPlan.scheduled(paper_plan(1), (14.0,), [a, b], transition=4.0)
+    grid = np.array([0.0, 13.0, 14.5, 20.0])
+    q, rate = cp(grid)
+    assert q.shape == rate.shape == (4, 8)
+    for k, t in enumerate(grid):
+        qk, rk = cp(t)
+        np.testing.assert_array_equal(q[k], qk[0])
+        np.testing.assert_array_equal(rate[k], rk[0])
+
+
+def test_a_tabulated_plan_keeps_its_table() -> None:
+    from formation_env.planning import tabulate
+
+    table = tabulate(line_plan(1), 10.0, 0.1)  # a one-formation FormationPlan over a TrajectoryTable
+    with pytest.raises(ConfigError, match="analytic plan"):
+        ClusterPlan.constant(table, geometry.regular_polygon(4, 0.6))
+    cp = ClusterPlan(table, [[0.0, -1.0]])  # the table's triangle, a follower held behind it
+    np.testing.assert_array_equal(cp(3.0)[0][:, :6], table(3.0)[0])

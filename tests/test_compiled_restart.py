@@ -3,18 +3,23 @@ to the bit, is used only where it applies, and changes nothing when it refuses."
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from formation_env import ConfigError
 from formation_env.envs import kernels as K
-from formation_env.envs.core import FormationCore
-from formation_env.envs.scenarios import Scenario
+from formation_env.envs.core import _RUNNING_INDEXES, FormationCore
+from formation_env.envs.scenarios import SCENARIOS, Scenario
 from formation_env.planning import waypoint_trajectory
 
 
-def _run(layer: str, scenario: str, compiled: bool, n: int = 24, steps: int = 160) -> dict:
-    """n formations under fixed random actions, every finished one restarted; all the
-    state a later step reads, and how many restarts took the compiled path."""
+def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, steps: int = 160,
+         switch_to: Scenario | None = None) -> dict:
+    """n formations under fixed random actions, every finished one restarted (from step 40
+    on into ``switch_to`` if given); all the state a later step reads, and how many restarts
+    took the compiled path."""
     core = FormationCore(n, scenario=scenario, action_layer=layer, max_cycles=37)  # truncations too
     used = [0]
     own = core._restart_compiled
@@ -28,7 +33,9 @@ def _run(layer: str, scenario: str, compiled: bool, n: int = 24, steps: int = 16
     core.reset(seed=11)
     rng = np.random.default_rng(5)
     obs, resets = [], 0
-    for _ in range(steps):
+    for k in range(steps):
+        if k == 40 and switch_to is not None:
+            core.scenario = switch_to  # the later auto-resets draw from it
         core.advance(rng.uniform(-1, 1, (n, 3, 2)))
         done = core.outputs.terminated | core.outputs.truncated
         if done.any():
@@ -38,6 +45,7 @@ def _run(layer: str, scenario: str, compiled: bool, n: int = 24, steps: int = 16
     ep = core.sim._ep
     return {"obs": np.array(obs), "signals": core.signals, "state": core.sim._state.copy(),
             "theta": ep.theta.copy(), "coef": core.sim._coef.copy(), "episode": ep.episode.copy(),
+            "seed": ep.seed.copy(), "delta": ep.delta.copy(), "events": core.sim._events_pending,
             "payload": (ep.payload_at.copy(), ep.payload_factor.copy()), "plans": core._plans.arrays,
             "family": core._plans.family.copy(), "plan_q": core.plan(np.full(n, 3.7))[0],
             "metrics": core.episode_metrics(), "theta_hat": core.theta_hat,
@@ -54,15 +62,71 @@ def _equal(a: object, b: object) -> bool:
     return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=np.asarray(a).dtype.kind == "f")
 
 
-@pytest.mark.parametrize("layer", ["velocity", "compensation", "residual"])
-@pytest.mark.parametrize("scenario", ["train", "train_robots", "test_trajectories"])
-def test_the_compiled_partial_reset_is_the_numpy_path_to_the_bit(layer: str, scenario: str) -> None:
-    fast, slow = _run(layer, scenario, True), _run(layer, scenario, False)
+def _same(fast: dict, slow: dict) -> None:
     assert fast["compiled"] > 0 and slow["compiled"] == 0
     assert fast["resets"] == slow["resets"] > 0
     for key in fast:
         if key != "compiled":
             assert _equal(fast[key], slow[key]), key
+
+
+@pytest.mark.parametrize("layer", ["velocity", "compensation", "residual", "planning", "control"])
+@pytest.mark.parametrize("scenario", ["train", "train_robots", "test_trajectories"])
+def test_the_compiled_partial_reset_is_the_numpy_path_to_the_bit(layer: str, scenario: str) -> None:
+    _same(_run(layer, scenario, True), _run(layer, scenario, False))
+
+
+def test_it_pads_plans_with_fewer_switches_and_smooth_transitions() -> None:
+    """After a switch to a scenario whose plans have fewer shape switches (and a transition)
+    than the table holds, the compiled rows are padded as PlanTable.write pads them."""
+    many = Scenario("many", plan="random", plan_kwargs={"families": ("circle", "smooth"), "num_switches": 4},
+                    randomization=SCENARIOS["train"].randomization)
+    few = Scenario("few", plan="random", plan_kwargs={"families": ("line", "smooth"), "num_switches": 1,
+                                                       "transition": 2.0})
+    _same(_run("residual", many, True, switch_to=few), _run("residual", many, False, switch_to=few))
+
+
+def test_seeded_resets_and_scenario_options_take_the_numpy_path() -> None:
+    core = FormationCore(4, scenario="train")
+    core.reset(seed=0)
+    used = []
+    own = core._restart_compiled
+    core._restart_compiled = lambda idx: used.append(idx) or own(idx)
+    core.reset(indices=[1], seed=5)
+    core.reset(indices=[2], options={"scenario": "train"})
+    core.reset(seed=1)
+    assert used == []
+    core.reset(indices=[3])
+    assert len(used) == 1
+
+
+def test_it_zeroes_every_running_index() -> None:
+    core = FormationCore(3, scenario="train")
+    core.reset(seed=0)
+    for _ in range(5):
+        core.advance(np.full((3, 3, 2), 0.3))
+    for name in _RUNNING_INDEXES:
+        assert np.all(getattr(core._outputs, name) != 0.0), name
+    assert core._restart_compiled(np.array([1]))
+    for name in _RUNNING_INDEXES:
+        got = getattr(core._outputs, name)
+        assert got[1] == 0.0 and got[0] != 0.0 and got[2] != 0.0, name
+
+
+def test_a_rejected_scenario_switch_changes_nothing() -> None:
+    """A partial reset into a scenario whose robot set does not fit raises before the core
+    takes the scenario or rewrites a plan row."""
+    tr = SCENARIOS["train"]
+    bad = tr.replace(name="bad", randomization=dataclasses.replace(tr.randomization,
+                                                                   robot_sets=(("pioneer3dx", "pioneer2"),)))
+    core = FormationCore(3, scenario="test_trajectories")
+    core.reset(seed=1)
+    before = [a.copy() for a in core._plans.arrays]
+    with pytest.raises(ConfigError, match="robot_sets"):
+        core.reset(indices=[1], options={"scenario": bad})
+    assert core.scenario.name == "test_trajectories"
+    assert all(np.array_equal(a, b) for a, b in zip(before, core._plans.arrays, strict=True))
+    core.reset(indices=[1])  # and the core still resets
 
 
 def test_it_applies_to_random_plans_without_obstacles_only() -> None:
@@ -90,8 +154,10 @@ def test_a_refused_restart_changes_nothing() -> None:
     sim = core.sim
 
     def state() -> list[np.ndarray]:
-        return [sim._state, sim._ep.episode, sim._ep.theta, sim._ep.step, *core._plans.arrays,
-                core._outputs.iae_p, core._signals.prev_action]
+        ep = sim._ep
+        return [sim._state, ep.episode, ep.seed, ep.theta, ep.step, ep.delta, ep.payload_at,
+                ep.payload_factor, sim._coef, *core._plans.arrays, core._outputs.iae_p,
+                core._signals.prev_action]
 
     before = [a.copy() for a in state()]
     code = K.restart_random(np.array([0, 2]), core._records, spec.draw_lanes, spec.draw_step,

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_env.control import kernels as _kernels
-from formation_env.errors import ConfigError
+from formation_env.errors import ConfigError, InputError
 from formation_env.geometry import NUM_ROBOTS, inverse_jacobian_n
 
 __all__ = ["FormationController", "formation_error", "robot_velocities"]
@@ -40,8 +40,8 @@ def _width(q: np.ndarray) -> int:
     """2R, the entries of q (R >= 3 robots: 6, 8, 10, ...)."""
     w = q.shape[-1] if q.ndim else 0
     if w < 6 or w % 2:
-        raise ConfigError(f"q must have 2R >= 6 entries (R >= 3 robots) on its last axis, got shape "
-                          f"{q.shape}")
+        raise InputError(f"q must have 2R >= 6 entries (R >= 3 robots) on its last axis, got shape "
+                         f"{q.shape}")
     return w
 
 

@@ -81,7 +81,8 @@ class MultiLayerController:
         plan: planning layer, ``plan(t) -> (q_des, q_des_dot)`` for t of shape (N,).
         control: formation controller (eq. 6).
         compensator: compensation layer (none, fixed, adaptive, or a learned one).
-        a: (3,) point-of-interest offsets [m] (the K_r^-1 blocks).
+        a: (R,) point-of-interest offsets [m] (the K_r^-1 blocks; R = 3: the paper's triangle,
+            more: the plan's q_des has 2R entries, see formation_env.control.law).
         dt: control period Ts [s].
         accel_clip: bound on |v_d_dot| ([m/s^2, rad/s^2]); default: no bound.
     """
@@ -130,7 +131,7 @@ class MultiLayerController:
                             np.zeros_like(v_d))
 
     def __call__(self, t: np.ndarray, pose: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """v_ref (N, 3, 2) from time t (N,) [s], measured pose (N, 3, 3) and velocity (N, 3, 2)."""
+        """v_ref (N, R, 2) from time t (N,) [s], measured pose (N, R, 3) and velocity (N, R, 2)."""
         sig = self.desired_velocities(t, pose)
         sig.v_ref = self.compensator(sig.v_d, sig.v_d_dot, velocity, self.dt)
         self.last = sig

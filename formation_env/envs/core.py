@@ -510,7 +510,8 @@ class FormationCore:
             new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
             if self.online.uses_schedule:
                 new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
-        if switch_to is not None:  # (after the draws that may raise: a rejected reset changes nothing)
+        if switch_to is not None:  # after every check that may raise: a rejected reset changes nothing
+            switch_to.randomization.robot_table(self.sim.num_robots)  # (what sim.reset checks of it)
             self.set_scenario(switch_to)
         if full:
             self._plans = PlanTable(new_plan)
@@ -533,7 +534,8 @@ class FormationCore:
         plans fit the plan table as drawn (certified keywords, no trajectory table). Returns
         False, with nothing changed, where it does not."""
         scen, plans = self._scenario, self._plans
-        if scen.scene is not None or not scen.is_random_plan or plans.table_slots or idx.size == 0:
+        if scen.scene is not None or not scen.is_random_plan or plans.table_slots or idx.size == 0 \
+                or self.sim.num_robots != 3:  # (the kernel places the paper's triangle)
             return False
         spec = scen._random_spec
         terms, switches = plans.arrays[2].shape[3], plans.arrays[3].shape[1]

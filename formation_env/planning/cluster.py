@@ -77,6 +77,9 @@ class ClusterPlan:
         if s.ndim != 2 or s.shape[1] < 3 or (s.shape[1] - 3) % 2:
             raise ConfigError(f"shapes must be (M + 1) rows of [pF, qF, betaF, d_4 ... d_R] (2R - 3 "
                               f"values), got shape {s.shape}")
+        if plan.tables is not None:  # its shape comes from its table: no schedule to replace
+            raise ConfigError("ClusterPlan.scheduled / constant need an analytic plan (a path and a "
+                              "shape schedule), not a tabulated one: use ClusterPlan(plan, followers)")
         n = plan.num_formations
         schedule = ShapeSchedule.tile(times, s[:, :3], n, transition)
         followers = s[None, :, 3:].reshape(1, s.shape[0], (s.shape[1] - 3) // 2, 2)
@@ -93,9 +96,14 @@ class ClusterPlan:
 
     def __call__(self, t: object) -> tuple[np.ndarray, np.ndarray]:
         """q_des (N, 2R) and q_des_dot (N, 2R) at t (N,) or scalar [s]: the triangle's
-        plan (FormationPlan.__call__, the same checks), then the followers' d_k and rates."""
+        plan (FormationPlan.__call__, the same checks), then the followers' d_k and rates.
+        A plan of one formation also takes a 1-D array of M times and returns (M, 2R)
+        (the plan along a time grid), as FormationPlan does."""
         from formation_env.planning.kernels import blend_batch
 
+        if self.num_formations == 1 and np.ndim(t) == 1 and np.size(t) > 1:
+            rows = np.zeros(np.size(t), dtype=np.intp)
+            return ClusterPlan(self.plan.select(rows), self.followers[rows])(t)
         q3, rate3 = self.plan(t)
         n, f = q3.shape[0], self.followers.shape[2]
         if f == 0:  # the paper's triangle
