@@ -20,12 +20,11 @@ from itertools import combinations
 
 import numpy as np
 
-from formation_env.errors import ConfigError, InputError
+from formation_env.errors import ConfigError
 from formation_env.geometry import MIN_DISTANCE, inverse_n
-from formation_env.planning._args import _times
+from formation_env.planning._args import _config_array, _times
 from formation_env.planning.plans import FormationPlan
 from formation_env.planning.shapes import ShapeSchedule
-from formation_env.validation import as_finite_array
 
 __all__ = ["ClusterPlan"]
 
@@ -130,11 +129,3 @@ class ClusterPlan:
                 k, m = np.unravel_index(int(np.argmin(gap)), gap.shape)
                 raise ConfigError(f"robots {i + 1} and {j + 1} coincide ({gap[k, m]:.3g} m apart < "
                                   f"{MIN_DISTANCE} m) in formation {k} at shape {m} of its schedule")
-
-
-def _config_array(value: object, name: str) -> np.ndarray:
-    """A finite float array of a plan's configuration (ConfigError otherwise)."""
-    try:
-        return as_finite_array(value, name)
-    except InputError as exc:
-        raise ConfigError(str(exc)) from None
