@@ -119,6 +119,15 @@ def run_benchmark(methods: Mapping[str, str | Method], scenarios=SCENARIOS, num_
     if noise_method is not None:
         check_choice("noise_method", noise_method, NOISE_METHODS)
     loaded = {name: m if isinstance(m, Method) else load_method(m, name) for name, m in methods.items()}
+    robots = {name: m.env_kwargs.get("num_robots", 3) for name, m in loaded.items()}
+    if len(set(robots.values())) > 1:  # the rows would compare different formations
+        raise UsageError("the methods act on formations of different robot counts ("
+                         + ", ".join(f"{k}: {v}" for k, v in robots.items()) + "); the baselines run 3 "
+                         "robots: benchmark a policy of num_robots > 3 with `formation-env evaluate`")
+    from formation_env.envs.core import check_robot_count
+
+    for sc in scenarios:  # every scenario runs those robots (before the first rollout)
+        check_robot_count(get_scenario(sc), next(iter(robots.values()), 3))
     rows, episodes, per_seed = [], {}, {}
     for name, method in loaded.items():
         for sc in scenarios:
@@ -209,13 +218,15 @@ def _add_policy_flags(p: argparse.ArgumentParser, which: str) -> None:
                    help="--layer residual: its residual [m/s, rad/s] at |a| = 1 (default: 0.2 0.5)")
     g.add_argument("--obs-history", type=at_least(0), metavar="H", default=argparse.SUPPRESS,
                    help="the past steps in its observations (train --obs-history; default: 0)")
+    g.add_argument("--num-robots", type=at_least(3), metavar="R", default=argparse.SUPPRESS,
+                   help="the robots per formation it was trained with (train --num-robots; default: 3)")
 
 
 def _policy_spec(args: argparse.Namespace) -> PolicySpec:
     scale = getattr(args, "residual_scale", None)
     return PolicySpec(getattr(args, "algo", None), getattr(args, "layer", None),
                       getattr(args, "residual_base", None), tuple(scale) if scale else None,
-                      getattr(args, "obs_history", None))
+                      getattr(args, "obs_history", None), getattr(args, "num_robots", None))
 
 
 def _check_outputs(args: argparse.Namespace, policies: Collection[Path] = ()) -> None:

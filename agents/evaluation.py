@@ -54,6 +54,7 @@ class PolicySpec:
     residual_base: str | None = None
     residual_scale: tuple[float, float] | None = None
     obs_history: int | None = None
+    num_robots: int | None = None
 
     def given(self) -> dict[str, Any]:
         """The fields that are set."""
@@ -127,7 +128,10 @@ def read_sidecar(path: Path) -> PolicySpec:
     history = cfg.get("obs_history", 0)
     if isinstance(history, bool) or not isinstance(history, int) or history < 0:
         raise UsageError(f"sidecar {path}: \"obs_history\" must be an integer >= 0, got {history!r}")
-    return PolicySpec(algo, layer, cfg.get("residual_base"), scale, history)
+    robots = cfg.get("num_robots", 3)  # absent: 3 (every sidecar before num_robots existed)
+    if isinstance(robots, bool) or not isinstance(robots, int) or robots < 3:
+        raise UsageError(f"sidecar {path}: \"num_robots\" must be an integer >= 3, got {robots!r}")
+    return PolicySpec(algo, layer, cfg.get("residual_base"), scale, history, robots)
 
 
 def zip_algorithms(path: Path) -> tuple[str, ...]:
@@ -275,6 +279,8 @@ def _env_kwargs(spec: PolicySpec) -> dict[str, Any]:
         kwargs.update({k: getattr(spec, k) for k in _RESIDUAL_ONLY if getattr(spec, k) is not None})
     if spec.obs_history:
         kwargs["obs_history"] = spec.obs_history
+    if spec.num_robots and spec.num_robots != 3:
+        kwargs["num_robots"] = spec.num_robots
     return kwargs
 
 

@@ -216,7 +216,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
             raise ConfigError(f"RLlib rejected the settings: {exc}") from exc
         if log_std is not None:
             init_log_std(algo, log_std)
-        batch = 3 * config.train_batch_size_per_learner  # robot-slot steps per iteration
+        batch = cfg.num_robots * config.train_batch_size_per_learner  # robot-slot steps per iteration
         iterations = max(1, math.ceil(cfg.timesteps / batch))
         if iterations * batch != cfg.timesteps:
             log(f"timesteps {cfg.timesteps} rounded up to {iterations * batch}: whole RLlib training "
@@ -245,7 +245,7 @@ def train_rllib(cfg: TrainConfig, out: Path, command: list[str] | None = None, n
                     prev = raw
                     timers["sample_s"] += now.get("env_runner_sampling_timer", 0.0)
                     timers["learn_s"] += now.get("learner_update_timer", 0.0)
-                    steps = 3 * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
+                    steps = cfg.num_robots * int(result["env_runners"]["num_env_steps_sampled_lifetime"])
                     if steps >= next_eval and it < iterations - 1:  # (the final one follows below)
                         next_eval = (steps // cfg.eval_every + 1) * cfg.eval_every
                         evaluations.append(validate(cfg, policy(), steps)[1])

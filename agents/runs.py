@@ -32,7 +32,7 @@ VALIDATION_SEED = 500_000  # validation episodes; tests use >= 10**6, training 0
 LAYERS = ("compensation", "residual", "planning", "control")
 #: TrainConfig's integer fields and their minimum (checkpoints 0: none).
 _COUNTS = {"timesteps": 1, "num_envs": 1, "seed": 0, "eval_every": 1, "eval_episodes": 1,
-           "checkpoints": 0, "torch_threads": 1, "obs_history": 0}
+           "checkpoints": 0, "torch_threads": 1, "obs_history": 0, "num_robots": 3}
 #: SB3 arguments train() sets itself (from the config's own fields, or fixed).
 _SET_BY_TRAIN = frozenset({"policy", "env", "seed", "device", "verbose", "tensorboard_log",
                            "_init_setup_model"})
@@ -67,6 +67,7 @@ class TrainConfig:
     residual_base: str = "adaptive"
     residual_scale: tuple[float, float] = (0.2, 0.5)
     obs_history: int = 0  # past steps of each robot's dynamic fields in its observation (the env's)
+    num_robots: int = 3  # robots per formation (the env's num_robots; R slots per formation)
     # the sensor noise's generator (the env's noise_method). Sidecars written before it
     # existed (versions.git_commit before 155c2e5) lack it: those runs drew Box-Muller noise.
     noise_method: str = DEFAULT_NOISE_METHOD
@@ -89,6 +90,8 @@ class TrainConfig:
             kw.update(residual_base=self.residual_base, residual_scale=tuple(self.residual_scale))
         if self.obs_history:  # absent at 0, as in every sidecar written before it existed
             kw["obs_history"] = self.obs_history
+        if self.num_robots != 3:  # likewise absent at the paper's 3
+            kw["num_robots"] = self.num_robots
         kw["noise_method"] = self.noise_method
         return kw
 

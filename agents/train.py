@@ -277,7 +277,7 @@ def train(cfg: TrainConfig, out: Path, command: list[str] | None = None, progres
 
 #: The flags that override --config fields (TrainConfig field names).
 _FLAGS = ("algo", "layer", "timesteps", "num_envs", "seed", "eval_every", "scenario", "residual_base",
-          "residual_scale", "obs_history", "noise_method")
+          "residual_scale", "obs_history", "noise_method", "num_robots")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -313,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--obs-history", type=at_least(0, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
                    metavar="H", help="past steps of each robot's velocity, action and v_d in its observation "
                    + from_config.format(d.obs_history))
+    p.add_argument("--num-robots", type=at_least(3, below=MAX_COUNT + 1), default=argparse.SUPPRESS,
+                   metavar="R", help=from_config.format(d.num_robots) + "; robots per formation (R > 3: "
+                   "robots 4..R hold places in the leading triangle's frame, README \"n robots\")")
     p.add_argument("--noise-method", choices=NOISE_METHODS, default=argparse.SUPPRESS,
                    help="the sensor noise's generator (box-muller: the default until commit 598ff52, to "
                    "reproduce earlier runs' numbers) " + from_config.format(d.noise_method))

@@ -32,7 +32,7 @@ def trajectory_panel(ax, run, every: float = 6.0, legend: bool = True) -> None:
         d = x_des[k].reshape(r, 2)
         # the outline: the triangle R1 R2 R3, or the desired points' convex hull (R > 3),
         # the actual robots joined in the same order
-        order = np.arange(3) if r == 3 else _hull(d)
+        order = np.arange(3) if r == 3 else geometry.hull_order(d)
         ax.fill(d[order, 0], d[order, 1], color="0.75", alpha=0.6, lw=0)
         a = run.positions[k].reshape(r, 2)[np.r_[order, order[0]]]
         ax.plot(a[:, 0], a[:, 1], "k--", lw=0.8)
@@ -43,25 +43,6 @@ def trajectory_panel(ax, run, every: float = 6.0, legend: bool = True) -> None:
     ax.set_ylabel("y [m]")
     if legend:  # outside the axes: the paths fill them
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-
-
-def _hull(points: np.ndarray) -> np.ndarray:
-    """Indices of the convex hull of (M, 2) points, counter-clockwise (Andrew's monotone chain)."""
-    idx = sorted(range(len(points)), key=lambda i: (points[i, 0], points[i, 1]))
-
-    def cross(o: int, a: int, b: int) -> float:
-        (ox, oy), (ax_, ay), (bx, by) = points[o], points[a], points[b]
-        return (ax_ - ox) * (by - oy) - (ay - oy) * (bx - ox)
-
-    chain: list[int] = []
-    for part in (idx, idx[::-1]):  # lower, then upper hull
-        start = len(chain)
-        for i in part:
-            while len(chain) >= start + 2 and cross(chain[-2], chain[-1], i) <= 0:
-                chain.pop()
-            chain.append(i)
-        chain.pop()  # each part's last point starts the other
-    return np.array(chain)
 
 
 def error_panels(axes, run) -> None:

@@ -46,7 +46,7 @@ class BaselinePolicy:
         self.controller.reset(self.core.n, indices)
 
     def actions(self) -> np.ndarray:
-        """(N, 3, 2) normalised actions for the core's current measurements."""
+        """(N, R, 2) normalised actions for the core's current measurements."""
         s = self.core.signals
         v_ref = self.controller(s["t"], s["pose"], s["velocity"])
         return v_ref / self.core.ref_max

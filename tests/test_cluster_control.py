@@ -139,10 +139,10 @@ def test_the_robots_benchmark_runs(tmp_path: Path) -> None:
 
 def test_the_figures_draw_r_robots(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
-    from baselines.figures import _hull, write_episode
+    from baselines.figures import write_episode
 
     square = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
-    assert sorted(_hull(square).tolist()) == [0, 1, 2, 4]  # the inner point is not on it
+    assert sorted(geometry.hull_order(square).tolist()) == [0, 1, 2, 4]  # the inner point is not on it
     run = simulate("adaptive", PaperSettings(), geometry.regular_polygon(5, 0.6))
     paths = write_episode(run, "R = 5", tmp_path / "t.png", tmp_path / "e.png")
     assert all(p.stat().st_size > 10_000 for p in paths)

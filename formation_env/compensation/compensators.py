@@ -141,7 +141,8 @@ class NoCompensation(Compensator):
     def reset(self, num_formations: int, indices: np.ndarray | None = None) -> None:
         if self._args is None or self._args[1].shape[0] != num_formations:
             n = num_formations
-            self._args = (_kernels.NONE, np.zeros((n, 3, 6)), np.zeros((n, 2, 3, 6)), np.zeros(12),
+            # zero robots: never read (kind NONE), and so right for any robot count
+            self._args = (_kernels.NONE, np.zeros((n, 0, 6)), np.zeros((n, 2, 0, 6)), np.zeros(12),
                           np.ones(4))
 
     def kernel_args(self) -> tuple | None:

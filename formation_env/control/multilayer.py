@@ -101,7 +101,9 @@ class MultiLayerController:
         self.compensator = compensator
         self.a = np.asarray(a, dtype=np.float64)
         self.dt = float(dt)
-        self.differentiator = VelocityDifferentiator(dt, accel_clip)
+        # one history row per robot (R from the offsets a, one per robot)
+        robots = self.a.shape[-1] if self.a.ndim else NUM_ROBOTS
+        self.differentiator = VelocityDifferentiator(dt, accel_clip, robots)
         self.last: LayerSignals | None = None
 
     @classmethod

@@ -110,14 +110,14 @@ class RenderMixin:
         if not s:
             raise ResetNeeded("render() before reset(); call reset() first")
         if self._renderer is None:
-            self._renderer = self._make_renderer(self._render_opts)
+            self._renderer = self._make_renderer(self._render_opts, self.core.num_robots)
         core = self.core
         if self._render_stale:
             obstacles = core.obstacles[0] if core.has_obstacles else None
             self._renderer.reset(*self._episode_path(), obstacles=obstacles)
             self._render_stale = False
         changed = core._planner_code != NO_PLANNER  # the references' centroid off the plan: trailed
-        frame = self._renderer.draw(s["pose"][0], geometry.inverse(s["q_des"][0], check=False),
+        frame = self._renderer.draw(s["pose"][0], geometry.inverse_n(s["q_des"][0], check=False),
                                     float(s["t"][0]), s["q_des"][0, :2] if changed else None)
         if self.render_mode == "rgb_array":
             return frame
@@ -136,14 +136,14 @@ class RenderMixin:
         self._render_stale = True
 
     @staticmethod
-    def _make_renderer(opts: dict[str, Any]) -> Any:
+    def _make_renderer(opts: dict[str, Any], num_robots: int = 3) -> Any:
         from formation_env.envs.render import FormationRenderer
 
         kw = {k: v for k, v in opts.items() if k != "size"}
-        return FormationRenderer(width=opts["size"][0], height=opts["size"][1], **kw)
+        return FormationRenderer(width=opts["size"][0], height=opts["size"][1], num_robots=num_robots, **kw)
 
     def _episode_path(self) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """(path (M, 2), bounds (3 M, 2)) [m]: the desired centroid and robot positions of
+        """(path (M, 2), bounds (R M, 2)) [m]: the desired centroid and robot positions of
         the current plan at t = k dt, k = 0..max_cycles (the episode's time grid)."""
         core = self.core
         m = core.max_cycles + 1
@@ -153,4 +153,6 @@ class RenderMixin:
         except FormationEnvError as exc:  # e.g. a custom path that stops: draw without it
             warnings.warn(f"render: no desired path drawn ({exc})", RuntimeWarning, stacklevel=3)
             return None, None
-        return q_des[:, :2], geometry.inverse(q_des, check=False).reshape(-1, 2)
+        if core.num_robots > 3:  # the followers' held places
+            q_des = np.concatenate([q_des, np.repeat(core._followers[:1], m, axis=0)], axis=1)
+        return q_des[:, :2], geometry.inverse_n(q_des, check=False).reshape(-1, 2)

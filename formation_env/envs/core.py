@@ -43,12 +43,12 @@ from formation_env.envs.constants import (
     OBS_Q_ERR_SCALE,
     PLANNING,
 )
-from formation_env.envs.scenarios import Scenario, get_scenario
+from formation_env.envs.scenarios import Scenario, TrajectoryTask, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
 from formation_env.obstacles.constants import COLUMN_SHAPE
 from formation_env.online import ONLINE_PLANNERS, ReactivePlanner
 from formation_env.online.constants import AGENT, NO_PLANNER, STATE_SIZE
-from formation_env.planning import FormationPlan, PlanTable
+from formation_env.planning import FormationPlan, PlanTable, ShapeSchedule
 from formation_env.robot.params import RobotParams, preset_theta
 from formation_env.sim.constants import DEFAULT_NOISE_METHOD
 from formation_env.sim.rng import NOISE_METHODS, entropy_seed, formation_keys
@@ -102,26 +102,37 @@ class RewardWeights:
         return coerce_settings(cls, value, "reward", "weight")
 
 
-def coerce_robot(value: RobotParams | str | Sequence[str | Sequence[float]] | None) -> RobotParams:
+def coerce_robot(value: RobotParams | str | Sequence[str | Sequence[float]] | None,
+                 num_robots: int | None = None) -> RobotParams:
     """RobotParams from itself, None (the Pioneer default), a preset name ("robulab10"), or
     one entry per robot, each a preset name or its own theta (6 values of eq. 8): a
     heterogeneous formation such as ["pioneer2", "pioneer3dx", (0.3, 0.25, 0, 1, 0, 1)]
-    (a = 0.2 m and the Pioneer limits; build a RobotParams for other a or limits)."""
-    if value is None:
-        return RobotParams()
-    if isinstance(value, RobotParams):
-        return value
-    if isinstance(value, str):
-        return RobotParams.from_presets(value)
-    if isinstance(value, (list, tuple)) and len(value) == 3:
+    (a = 0.2 m and the Pioneer limits; build a RobotParams for other a or limits).
+
+    ``num_robots`` R (None: the robots ``value`` gives, 3 for None or a name): None and a
+    name give R robots alike; a list or a RobotParams must have R entries (ConfigError)."""
+    if num_robots is not None:
+        num_robots = config_int(num_robots, "num_robots", low=3)
+    if value is None or isinstance(value, str):  # (None: RobotParams()'s preset, a and limits)
+        params = RobotParams.from_presets(value or "pioneer3dx_laser", num_robots=num_robots)
+    elif isinstance(value, RobotParams):
+        params = value
+    elif isinstance(value, (list, tuple)) and len(value) >= 3:
         rows = [preset_theta(v) if isinstance(v, str) else as_finite_array(v, f"robot[{i}] theta")
                 for i, v in enumerate(value)]
         for i, row in enumerate(rows):
             if row.shape != (6,):
                 raise ConfigError(f"robot[{i}]: a preset name or 6 theta values, got shape {row.shape}")
-        return RobotParams(theta=np.stack(rows))
-    raise ConfigError(f"robot must be a RobotParams, a preset name or three presets / theta vectors, "
-                      f"got {type(value).__name__}")
+        params = RobotParams(theta=np.stack(rows), a=0.2)
+    else:
+        raise ConfigError(f"robot must be a RobotParams, a preset name or one preset / theta vector per "
+                          f"robot (R >= 3), got {type(value).__name__}")
+    if num_robots is not None and params.num_robots != num_robots:
+        raise ConfigError(f"robot describes {params.num_robots} robots but num_robots is {num_robots}")
+    if params.num_robots < 3:
+        raise ConfigError(f"a formation needs R >= 3 robots (the leading triangle), robot describes "
+                          f"{params.num_robots}")
+    return params
 
 
 def coerce_kappa(value: float | Sequence[float], dt: float) -> tuple[float, ...]:
@@ -196,6 +207,18 @@ class FormationCore:
             its lidar rays (range lidar_range [m]), as the block of
             :func:`formation_env.envs.observation.extra_fields`. Default None: K = 4 and 16
             rays at the planning and control layers, none elsewhere.
+        num_robots: R >= 3 robots per formation (None: as many as ``robot`` describes, 3 by
+            default; R = 3 is the paper's formation, the numbers of earlier versions). For
+            R > 3 robots 1-3 are the paper's leading triangle (eqs. 3-5) and robot k >= 4
+            holds its place d_k in the triangle's frame (:mod:`formation_env.geometry.cluster`);
+            q has 2R entries, e_S includes the d_k errors. The scenario gives the path; the
+            shape is ``formation_shape``, held all episode (the paper's step shape changes
+            break formations of R >= 4: README, "n robots"). Not for R > 3: obstacle
+            scenes, the ``planning`` layer, tabulated trajectories (ConfigError).
+        formation_shape: R > 3: the held shape ``[pF, qF, betaF, d_4, ..., d_R]`` (2R - 3,)
+            (e.g. :func:`formation_env.geometry.wedge`); None: the regular polygon of 1 m sides
+            (:func:`formation_env.geometry.regular_polygon`). Must be None for R = 3 (the
+            scenario's shape schedule).
     """
 
     def __init__(
@@ -222,6 +245,8 @@ class FormationCore:
         obstacle_obs: int | None = None,
         lidar_rays: int | None = None,
         lidar_range: float = 4.0,
+        num_robots: int | None = None,
+        formation_shape: object = None,
     ) -> None:
         self.layer = ACTION_LAYERS.resolve(action_layer)  # a ConfigError naming the known ones
         self.online = ONLINE_PLANNERS.resolve(online_planner)
@@ -246,7 +271,14 @@ class FormationCore:
             raise ConfigError(f"estimate_error must be in (-1, 10), got {estimate_error!r}")
         self._scenario = get_scenario(scenario)
         self.action_layer = action_layer
-        self.robot = coerce_robot(robot)
+        self.robot = coerce_robot(robot, num_robots)
+        #: R, the robots per formation
+        self.num_robots = self.robot.num_robots
+        self._shape = cluster_shape(formation_shape, self.num_robots)  # None: R = 3
+        if self.num_robots > 3 and self.layer.code == PLANNING:
+            raise ConfigError(f"action_layer 'planning' moves the leading triangle's references only: it "
+                              f"needs num_robots 3, got {self.num_robots}")
+        check_robot_count(self._scenario, self.num_robots)
         lim = self.robot.limits
         if not self.layer.has_base and not np.isfinite(self.robot.ref_max).all():
             raise ConfigError(f"action_layer {action_layer!r} maps actions to v_ref = a * ref_max and "
@@ -265,7 +297,7 @@ class FormationCore:
                                             allow_inf=True)
         # observation scales; a limit switched off (inf) is observed in plain units, not as 0
         self.v_max = np.where(np.isfinite([lim.u_max, lim.w_max]), [lim.u_max, lim.w_max], 1.0)
-        self.ref_max = self.robot.ref_max  # (3, 2) action scale and clip of v_ref
+        self.ref_max = self.robot.ref_max  # (R, 2) action scale and clip of v_ref
         self.acc_scale = np.where(np.isfinite([lim.du_max, lim.dw_max]), [lim.du_max, lim.dw_max], 1.0)
         try:
             scale = tuple(config_real(v, f"residual_scale[{i}]", low=0.0, strict=True)
@@ -286,7 +318,7 @@ class FormationCore:
         # the World (obstacles, the planner's state) is needed without a scene too when the
         # agent plans or the obstacle block is observed
         self._needs_world = self.layer.code == PLANNING or bool(self._extra)
-        # the history's entries of a frame, and its (N, 3, H, k) store (k = their count)
+        # the history's entries of a frame, and its (N, R, H, k) store (k = their count)
         self._history_index = observation.history_index(action_layer)
         self.obs_dim = self.frame_dim + self.obs_history * self._history_index.size  # entries per robot
         self._plans: PlanTable | None = None
@@ -297,17 +329,20 @@ class FormationCore:
         # as a reset needs more rows
         self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
         self._scene_rows = np.zeros(self.n, dtype=bool)  # episodes drawn from an obstacle scene
-        n = self.n
+        n, r = self.n, self.num_robots
+        # the followers' held places d_k (N, 2R - 6), the Plans record's last field
+        self._followers = (np.zeros((n, 2 * r - 6)) if self._shape is None
+                           else np.tile(self._shape[3:], (n, 1)))
         # the records the step kernel reads and writes (formation_env.envs.kernels): the
         # signals and outputs are written in place, the observation is a new array each step
-        self._signals = k.Signals(np.zeros((n, 3, 3)), np.zeros((n, 3, 2)),
-                                  *(np.zeros((n, 6)) for _ in range(4)),  # q, q_des, q_des_dot, q_err
-                                  *(np.zeros((n, 3, 2)) for _ in range(6)))
-        self._outputs = k.Outputs(np.zeros((n, 3)), *(np.zeros(n, dtype=bool) for _ in range(5)),
+        self._signals = k.Signals(np.zeros((n, r, 3)), np.zeros((n, r, 2)),
+                                  *(np.zeros((n, 2 * r)) for _ in range(4)),  # q, q_des, q_des_dot, q_err
+                                  *(np.zeros((n, r, 2)) for _ in range(6)))
+        self._outputs = k.Outputs(np.zeros((n, r)), *(np.zeros(n, dtype=bool) for _ in range(5)),
                                   *(np.zeros(n) for _ in range(7)))
         self._make_views()
-        self._frame = np.zeros((n, 3, self.frame_dim), np.float32)
-        self._history = np.zeros((n, 3, self.obs_history, self._history_index.size), np.float32)
+        self._frame = np.zeros((n, r, self.frame_dim), np.float32)
+        self._history = np.zeros((n, r, self.obs_history, self._history_index.size), np.float32)
         self._obs = self._compose()
         self._everyone = np.ones(n, dtype=bool)
         self._config = self._step_config()
@@ -396,13 +431,18 @@ class FormationCore:
         from formation_env.control.multilayer import MultiLayerController
 
         if isinstance(self.residual_base, Compensator):
-            base = compiled_compensator(self.residual_base, self.n)
+            base = compiled_compensator(self.residual_base, self.n, self.num_robots)
         else:
             base = make_compensator(self.residual_base, (1.0 + self.estimate_error) * self.robot.theta)
         return MultiLayerController.for_robot(self._plan_at, self.kappa, base, self.robot, self.dt)
 
     def _plan_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self._plan(t)
+        """q_des, q_des_dot (N, 2R) at t (N,) [s]: the plan, then (R > 3) the followers' held d_k."""
+        q, rate = self._plan(t)
+        if self.num_robots == 3:
+            return q, rate
+        f = self._followers
+        return np.concatenate([q, f], axis=1), np.concatenate([rate, np.zeros_like(f)], axis=1)
 
     @property
     def _plan(self) -> FormationPlan | None:
@@ -423,6 +463,7 @@ class FormationCore:
     def set_scenario(self, scenario: str | Scenario) -> None:
         """Switch scenario (takes effect at the next reset of each formation)."""
         new = get_scenario(scenario)
+        check_robot_count(new, self.num_robots)
         self._scenario = new
         self.sim.randomization = new.randomization
         self._max_cycles = self._resolve_max_cycles(self._max_cycles_arg, new)
@@ -436,7 +477,7 @@ class FormationCore:
 
     def reset(self, seed: int | None = None, indices: np.ndarray | None = None,
               options: dict[str, Any] | None = None) -> np.ndarray:
-        """Start new episodes (all formations, or ``indices``); returns obs (N, 3, obs_dim).
+        """Start new episodes (all formations, or ``indices``); returns obs (N, R, obs_dim).
 
         ``seed`` s gives formation k the seed s + k; without a seed each formation continues
         its own stream (its next episode). ``options``: {"scenario": name or Scenario}
@@ -503,6 +544,8 @@ class FormationCore:
         new episodes' counters; scen: their scenario, made the core's own first if it is
         ``switch_to``; ``next_episode``: the simulator continues each formation's stream,
         else it is seeded with keys). Returns the scene (None: no obstacles)."""
+        if switch_to is not None:  # (the core's own scenario was checked when it was set)
+            check_robot_count(switch_to, self.num_robots)
         scene = scen.make_scene(keys, episodes, dt=self.dt)  # None: no obstacles
         if scene is None:
             new_plan = scen.make_plan(keys, episodes, dt=self.dt)  # on our grid
@@ -510,16 +553,24 @@ class FormationCore:
             new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
             if self.online.uses_schedule:
                 new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
+        if self._shape is not None:  # R > 3: the scenario's path, the held R-robot shape
+            if new_plan.tables is not None:
+                raise ConfigError(f"a tabulated trajectory (scenario {scen.name!r}) gives the triangle's "
+                                  f"shape only: num_robots {self.num_robots} needs an analytic plan")
+            new_plan = FormationPlan(new_plan.path, ShapeSchedule.constant(self._shape[:3], idx.size),
+                                     new_plan.family)
         if switch_to is not None:  # after every check that may raise: a rejected reset changes nothing
-            switch_to.randomization.robot_table(self.sim.num_robots)  # (what sim.reset checks of it)
             self.set_scenario(switch_to)
         if full:
             self._plans = PlanTable(new_plan)
         else:
             self._plans.write(idx, new_plan)
         q0, _ = new_plan(0.0)
-        x0 = geometry.inverse(q0, check=False).reshape(-1, 3, 2)  # shapes checked by the plan
-        heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, 3))  # along the path
+        r = self.num_robots
+        if r > 3:
+            q0 = np.concatenate([q0, self._followers[idx]], axis=1)
+        x0 = geometry.inverse_n(q0, check=False).reshape(-1, r, 2)  # shapes checked by the plan
+        heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, r))  # along the path
         pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
         if next_episode:
             self.sim.reset(pose0, indices=idx)
@@ -580,7 +631,8 @@ class FormationCore:
         if world.counts.shape[0] == 0 or full or circles > world.circles.shape[1] \
                 or walls > world.segments.shape[1]:
             old = world
-            world = world_record(self.reactive_planner, self._planner_code, n, circles, walls)
+            world = world_record(self.reactive_planner, self._planner_code, n, circles, walls,
+                                 self.num_robots)
             if old.counts.shape[0] != 0 and not full:  # keep the other formations' rows
                 world.circles[:, :old.circles.shape[1]] = old.circles
                 world.segments[:, :old.segments.shape[1]] = old.segments
@@ -604,10 +656,10 @@ class FormationCore:
 
     # ------------------------------------------------------------------ step
     def step(self, action: object) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Advance all formations; returns (obs (N, 3, D), reward (N, 3) per robot,
+        """Advance all formations; returns (obs (N, R, D), reward (N, R) per robot,
         terminated (N,), truncated (N,), info).
 
-        ``action``: (N, 3, 2) normalised [u, w] per robot; clipped to [-1, 1] and mapped to
+        ``action``: (N, R, 2) normalised [u, w] per robot; clipped to [-1, 1] and mapped to
         v_ref as the module docstring says. Wrong shape or NaN/inf raise InputError (and
         nothing is advanced).
         """
@@ -618,11 +670,11 @@ class FormationCore:
 
     def advance(self, action: object) -> None:
         """:meth:`step` without building its return values: the results are in :attr:`obs`
-        (N, 3, D), a new array each step, and in :attr:`outputs` (reward, terminated,
+        (N, R, D), a new array each step, and in :attr:`outputs` (reward, terminated,
         truncated, ..., valid until the next step)."""
         if self._plans is None:
             raise ResetNeeded("step() before reset(); call reset() first")
-        arr = action_array(action, (self.n, 3, 2), "action", "(formations, robots, [u, w])")
+        arr = action_array(action, (self.n, self.num_robots, 2), "action", "(formations, robots, [u, w])")
         # checked here, before the payload events and the kernel change anything
         if not np.isfinite(arr).all():
             raise InputError("action contains NaN or inf")
@@ -672,11 +724,11 @@ class FormationCore:
                           _writeable(sim._a), _writeable(sim._limits), ep.seed, ep.episode, ep.theta,
                           ep.payload_at, ep.payload_factor)
         control = k.no_control() if c is None else k.Control(
-            np.ascontiguousarray(c.control.gain_array), np.ascontiguousarray(c.control.saturation_array),
-            np.array(c.differentiator.clip, dtype=np.float64), prev_v_d)
+            *_entry_gains(c.control, self.num_robots), np.array(c.differentiator.clip, dtype=np.float64),
+            prev_v_d)
         compensation = k.no_compensation() if comp is None else k.Compensation(*comp)
-        self._records = k.StepRecords(config, robots, k.Plans(*plans), control, compensation, self._signals,
-                                      self._outputs, world)
+        self._records = k.StepRecords(config, robots, k.Plans(*plans, self._followers), control, compensation,
+                                      self._signals, self._outputs, world)
         self._sources = sources
 
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray) -> None:
@@ -707,7 +759,7 @@ class FormationCore:
     # ------------------------------------------------------------------ results
     @property
     def theta_hat(self) -> np.ndarray | None:
-        """The estimates (N, 3, 6) of eq. 8's theta of the compensator under the action
+        """The estimates (N, R, 6) of eq. 8's theta of the compensator under the action
         (compensation adapted by eqs. 9-10 up to the last step), or None: no compensator
         with a model under this layer. A copy."""
         if not self.layer.has_base:
@@ -716,14 +768,14 @@ class FormationCore:
 
     @property
     def obs(self) -> np.ndarray:
-        """(N, 3, D) float32 observation of the last step or reset: a new array each step
+        """(N, R, D) float32 observation of the last step or reset: a new array each step
         (the caller may keep it; a partial reset writes its rows into the current one)."""
         return self._obs
 
     @property
     def outputs(self) -> Any:
         """The last step's results, read-only views valid until the next step
-        (:class:`formation_env.envs.kernels.Outputs`): reward (N, 3); terminated, truncated,
+        (:class:`formation_env.envs.kernels.Outputs`): reward (N, R); terminated, truncated,
         collision, diverged, degenerate (N,) bool; the running indexes iae_p, iae_s, itae_p,
         itae_s, sse_p, sse_s, effort (N,) (see :meth:`episode_metrics`)."""
         return self._public_outputs
@@ -755,10 +807,10 @@ class FormationCore:
     @property
     def signals(self) -> dict[str, np.ndarray]:
         """The layers' signals at the last observation (views of the kernel's buffers, valid
-        until the next step): t (N,), measured pose (N, 3, 3) and velocity (N, 3, 2), q,
-        q_des, q_des_dot, q_err (N, 6), degenerate (N,), v_ref (N, 3, 2) the references of
+        until the next step): t (N,), measured pose (N, R, 3) and velocity (N, R, 2), q,
+        q_des, q_des_dot, q_err (N, 2R), degenerate (N,), v_ref (N, R, 2) the references of
         the last step (after a reset: those of the episode before); compensation and residual
-        layers: v_d, v_d_dot, v_err (N, 3, 2); residual: v_ref_base (the baseline's)."""
+        layers: v_d, v_d_dot, v_err (N, R, 2); residual: v_ref_base (the baseline's)."""
         if self._plans is None:
             return {}
         sig = self._signals
@@ -831,9 +883,10 @@ class FormationCore:
                 for n in range(self.n)]
 
 
-def compiled_compensator(comp: Compensator, num_formations: int) -> Compensator:
+def compiled_compensator(comp: Compensator, num_formations: int, num_robots: int = 3) -> Compensator:
     """A copy of ``comp`` for the compiled step, reset for ``num_formations``; ConfigError
-    if the step cannot run it as it is: no compiled form, or a subclass whose own
+    if the step cannot run it as it is: estimates for another robot count than
+    ``num_robots``, no compiled form, or a subclass whose own
     ``__call__`` overrides the compiled one it would inherit (the step would run the
     parent's equations, not the subclass's code)."""
     name = type(comp).__name__
@@ -856,6 +909,10 @@ def compiled_compensator(comp: Compensator, num_formations: int) -> Compensator:
         raise ConfigError(f"residual_base {name} cannot run {num_formations} formations: {exc}") from exc
     if args is None:
         raise ConfigError(f"residual_base {name}: kernel_args() returned None (no compiled form)")
+    if args[1].shape[1] not in (0, num_robots):  # (0: a placeholder never read)
+        raise ConfigError(f"residual_base {name} has estimates for {args[1].shape[1]} robots, the "
+                          f"formation has {num_robots} (build it with num_robots={num_robots} or one "
+                          f"theta row per robot)")
     return comp
 
 
@@ -895,11 +952,65 @@ _WORLD_INDEXES = ("min_clearance", "deviation_p", "deviation_s", "region_time", 
                   "iae_s_region")
 
 
-def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, walls: int) -> Any:
+def cluster_shape(value: object, num_robots: int) -> np.ndarray | None:
+    """The held R-robot shape [pF, qF, betaF, d_4, ..., d_R] (2R - 3,) of ``formation_shape``
+    (None: the regular polygon of 1 m sides), or None for R = 3; ConfigError for a wrong
+    length, a degenerate triangle or coinciding robots (ClusterPlan's checks)."""
+    if num_robots == 3:
+        if value is not None:
+            raise ConfigError("formation_shape is for num_robots > 3 (the paper's triangle follows the "
+                              "scenario's shape schedule)")
+        return None
+    from formation_env.planning import ClusterPlan, paper_plan
+
+    if value is None:  # 1 m sides: circumradius 0.5 / sin(pi / R)
+        value = geometry.regular_polygon(num_robots, 0.5 / np.sin(np.pi / num_robots))
+    shape = as_finite_array(value, "formation_shape")
+    if shape.shape != (2 * num_robots - 3,):
+        raise ConfigError(f"formation_shape must be [pF, qF, betaF, d_4 ... d_R] "
+                          f"({2 * num_robots - 3} values for {num_robots} robots), got shape {shape.shape}")
+    if not (shape[0] > 0 and shape[1] > 0 and 0 < shape[2] < np.pi):
+        raise ConfigError(f"formation_shape: the leading triangle needs pF, qF > 0 and 0 < betaF < pi, "
+                          f"got {shape[:3].tolist()}")
+    ClusterPlan.constant(paper_plan(1), shape)  # the robots' spacing (a ConfigError naming two)
+    shape = shape.copy()
+    shape.setflags(write=False)
+    return shape
+
+
+def check_robot_count(scenario: Scenario, num_robots: int) -> None:
+    """ConfigError if ``scenario`` cannot be run with R robots: robot sets of another count
+    (any R), and for R > 3 obstacle scenes and tabulated trajectories (a reset would refuse
+    them; a scenario set now must not fail at every later auto-reset)."""
+    scenario.randomization.robot_table(num_robots)  # robot sets name 1 or R robots each
+    if num_robots == 3:
+        return
+    if scenario.scene is not None:
+        raise ConfigError(f"scenario {scenario.name!r} has obstacles: its scenes, the on-line planner "
+                          f"and the obstacle metrics are for num_robots 3, got {num_robots}")
+    plan = scenario.plan
+    if isinstance(plan, TrajectoryTask) or (isinstance(plan, FormationPlan) and plan.tables is not None):
+        raise ConfigError(f"scenario {scenario.name!r} is a tabulated trajectory of the triangle's shape "
+                          f"only: num_robots {num_robots} needs an analytic plan")
+
+
+def _entry_gains(controller: Any, num_robots: int) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 6's gain and saturation per entry of q (2R,): the controller's six, then its
+    follower gain (kappa[3] unless set) and saturation[3] for each d_k entry."""
+    gains, sat = controller.gain_array, controller.saturation_array
+    extra = 2 * num_robots - 6
+    k_f = gains[3] if controller.follower_kappa is None else controller.follower_kappa
+    return (np.ascontiguousarray(np.concatenate([gains, np.full(extra, k_f)])),
+            np.ascontiguousarray(np.concatenate([sat, np.full(extra, sat[3])])))
+
+
+def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, walls: int,
+                 robots: int = 3) -> Any:
     """The compiled step's World record: ``settings``, the planner's code, room for n
-    formations' ``circles`` circles and ``walls`` walls (none valid yet: counts 0), the
-    off-line shapes NaN, the planner's state 0, the outputs fresh (clearance inf, the
-    running indexes 0). n = 0: a scenario without obstacles (zero-size arrays, never read)."""
+    formations (of ``robots`` robots) and their ``circles`` circles and ``walls`` walls (none
+    valid yet: counts 0), the off-line shapes NaN, the planner's state 0, the outputs fresh
+    (clearance inf, the running indexes 0). n = 0: a scenario without obstacles (zero-size
+    arrays, never read)."""
     from formation_env.envs.kernels import World
 
     s = settings
@@ -907,7 +1018,7 @@ def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, 
                  s.samples_ahead, s.omega, s.offset_rate, s.offset_acc, s.blend_rate, s.blend_acc, s.w_blend,
                  s.w_offset, s.w_change, np.array(COLUMN_SHAPE), np.zeros((n, circles, 3)),
                  np.zeros((n, walls, 4)), np.zeros((n, 2), np.int64), np.full((n, 3), np.nan),
-                 np.zeros((n, STATE_SIZE)), np.full((n, 3), np.inf), np.zeros(n, dtype=bool),
+                 np.zeros((n, STATE_SIZE)), np.full((n, robots), np.inf), np.zeros(n, dtype=bool),
                  np.full(n, np.inf), *(np.zeros(n) for _ in range(5)))
 
 

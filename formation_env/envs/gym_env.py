@@ -43,10 +43,10 @@ __all__ = ["FormationGymEnv"]
 class FormationGymEnv(RenderMixin, gym.Env):
     """The formation task of :class:`formation_env.envs.parallel.FormationParallelEnv`, centralised.
 
-    Observation: the three robots' observations concatenated, ``Box(-10, 10, (3 D,), float32)``
-    (robot 0 first; layout and scaling as in the PettingZoo env's docstring). Action:
-    ``Box(-1, 1, (6,), float32)`` = [u0, w0, u1, w1, u2, w2] normalised, mapped as there.
-    Reward: the sum of the three robots' rewards. Starting state, episode end and
+    Observation: the R robots' observations concatenated, ``Box(-10, 10, (R D,), float32)``
+    (robot 0 first; layout and scaling as in the PettingZoo env's docstring; R = 3 unless
+    ``num_robots``). Action: ``Box(-1, 1, (2 R,), float32)`` = [u0, w0, u1, w1, ...]
+    normalised, mapped as there. Reward: the sum of the robots' rewards. Starting state, episode end and
     arguments: as the PettingZoo env; ``info`` holds ``episode_metrics`` (IAE/ITAE of P_F
     and S_F) at the end of an episode.
     """
@@ -61,9 +61,9 @@ class FormationGymEnv(RenderMixin, gym.Env):
         self._done = True  # no episode running until reset()
         self._warned_limit = False
         self.render_mode = check_render_mode(render_mode)
-        d = 3 * self.core.obs_dim
-        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+        r = self.core.num_robots
+        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (r * self.core.obs_dim,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * r,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
@@ -99,8 +99,9 @@ class FormationGymEnv(RenderMixin, gym.Env):
         if self._done:  # the same rule and message as the PettingZoo face
             raise ResetNeeded("step() before reset(); call reset() first" if not self.core.started
                               else "step() on a finished episode; call reset()")
-        a = action_array(action, (6,), "action", "= 3 robots x [u, w]")
-        obs, reward, term, trunc, info = self.core.step(a.reshape(1, 3, 2))
+        r = self.core.num_robots
+        a = action_array(action, (2 * r,), "action", f"= {r} robots x [u, w]")
+        obs, reward, term, trunc, info = self.core.step(a.reshape(1, r, 2))
         te, tr = bool(term[0]), bool(trunc[0])
         self._done = te or tr
         out: dict[str, Any] = {}

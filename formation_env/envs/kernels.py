@@ -43,7 +43,13 @@ from numba.experimental import structref
 
 from formation_env._jit import inline, jit
 from formation_env.compensation.kernels import NONE, compensate, leak_factors, saturation
-from formation_env.control.kernels import control_law, differentiate, formation_error, robot_velocities
+from formation_env.control.kernels import (
+    cluster_velocities,
+    control_law,
+    differentiate,
+    formation_error,
+    robot_velocities,
+)
 from formation_env.envs.constants import (
     CONTROL,
     OBS_OWN_ERROR,
@@ -62,6 +68,8 @@ from formation_env.envs.constants import (
 from formation_env.geometry.kernels import (
     SMALL_ANGLE,
     degenerate,
+    follower_offset,
+    follower_point,
     forward_trig,
     inverse,
     inverse_cs,
@@ -87,8 +95,8 @@ from formation_env.sim.kernels import box_muller_row, start_episodes, uniform_ro
 
 #: StepConfig.noise: none, or how the normals are drawn (rng.NOISE_METHODS' order + 1)
 NO_NOISE, NOISE_BOX_MULLER, NOISE_ZIGGURAT = 0, 1, 2
-#: normals of the sensor noise per formation (3 robots x [x, y, psi, u, w])
-NOISE_LANES = 15
+#: normals of the sensor noise per robot ([x, y, psi, u, w]; lane 5 i + c of its formation's row)
+LANES_PER_ROBOT = 5
 
 # error codes returned by the kernel
 OK, PATH_STOPPED = 0, 2
@@ -133,17 +141,17 @@ class StepConfig(NamedTuple):
 class Robots(NamedTuple):
     """The robot layer: the simulator's arrays (BatchSimulator), updated in place."""
 
-    state: np.ndarray  # (5, N, 3) x, y, psi, u, w
-    trig: np.ndarray  # (2, N, 3) scratch: cos, sin of the headings from the integrator
+    state: np.ndarray  # (5, N, R) x, y, psi, u, w (R robots per formation)
+    trig: np.ndarray  # (2, N, R) scratch: cos, sin of the headings from the integrator
     steps: np.ndarray  # (N,) int64 steps since reset
-    ref_max: np.ndarray  # (N, 3, 2) v_ref clip [u, w]
-    delta: np.ndarray  # (N, 3, 2) additive uncertainty of eq. 8
-    coef: np.ndarray  # (N, 3, 6) the dynamics' coefficients from theta
-    a: np.ndarray  # (N, 3) point-of-interest offsets [m]
+    ref_max: np.ndarray  # (N, R, 2) v_ref clip [u, w]
+    delta: np.ndarray  # (N, R, 2) additive uncertainty of eq. 8
+    coef: np.ndarray  # (N, R, 6) the dynamics' coefficients from theta
+    a: np.ndarray  # (N, R) point-of-interest offsets [m]
     limits: np.ndarray  # (4,) [u_max, w_max, du_max, dw_max]
     seeds: np.ndarray  # (N,) uint64 formation seeds (the sensor noise's keys)
     episodes: np.ndarray  # (N,) uint64 episode counters
-    theta: np.ndarray  # (N, 3, 6) true theta (a payload event scales it)
+    theta: np.ndarray  # (N, R, 6) true theta (a payload event scales it)
     payload_at: np.ndarray  # (N,) int64 step of the payload event (-1: none)
     payload_factor: np.ndarray  # (N,) its factor
 
@@ -159,15 +167,16 @@ class Plans(NamedTuple):
     transition: np.ndarray  # (N,)
     tables: np.ndarray  # (U, R, 12) trajectory tables [q_des, q_des_dot] per row
     index: np.ndarray  # (N, 2) int64 [table slot (-1: analytic), its K]
+    followers: np.ndarray  # (N, 2R - 6) the followers' held places d_k [m] (R = 3: zero columns)
 
 
 class Control(NamedTuple):
     """The control layer (eq. 6, v_d differencing); zero-size arrays for the velocity layer."""
 
-    kappa: np.ndarray  # (6,)
-    saturation: np.ndarray  # (6,) inf: none
+    kappa: np.ndarray  # (2R,) eq. 6's gains, one per entry of q
+    saturation: np.ndarray  # (2R,) inf: none
     rate_clip: np.ndarray  # (2,) bound on |v_d_dot|
-    prev_v_d: np.ndarray  # (N, 3, 2) the last v_d (NaN after a reset)
+    prev_v_d: np.ndarray  # (N, R, 2) the last v_d (NaN after a reset)
 
 
 class Compensation(NamedTuple):
@@ -175,8 +184,8 @@ class Compensation(NamedTuple):
     NONE and zero-size arrays for the other layers."""
 
     kind: int  # compensation.kernels NONE, FIXED, ADAPTIVE
-    theta: np.ndarray  # (N, 3, 6) theta^, adapted in place
-    bounds: np.ndarray  # (N, 2, 3, 6) projection set
+    theta: np.ndarray  # (N, R, 6) theta^, adapted in place
+    bounds: np.ndarray  # (N, 2, R, 6) projection set
     adapt: np.ndarray  # (12,) gamma, gamma Gamma
     gains: np.ndarray  # (4,) T(v_err) gains
 
@@ -184,32 +193,32 @@ class Compensation(NamedTuple):
 class Signals(NamedTuple):
     """The layers' signals at the last observation (FormationCore.signals)."""
 
-    pose: np.ndarray  # (N, 3, 3) measured [x, y, psi]
-    velocity: np.ndarray  # (N, 3, 2) measured [u, w]
-    q: np.ndarray  # (N, 6)
-    q_des: np.ndarray  # (N, 6)
-    q_des_dot: np.ndarray  # (N, 6)
-    q_err: np.ndarray  # (N, 6)
-    v_d: np.ndarray  # (N, 3, 2)
-    v_d_dot: np.ndarray  # (N, 3, 2)
-    v_err: np.ndarray  # (N, 3, 2)
-    v_ref_base: np.ndarray  # (N, 3, 2) the compensator's v_ref under the residual
-    v_ref: np.ndarray  # (N, 3, 2) sent to the robots in the last step
-    prev_action: np.ndarray  # (N, 3, 2) the last (clipped) action
+    pose: np.ndarray  # (N, R, 3) measured [x, y, psi]
+    velocity: np.ndarray  # (N, R, 2) measured [u, w]
+    q: np.ndarray  # (N, 2R) the triangle's six (eqs. 3-4), then the followers' d_k
+    q_des: np.ndarray  # (N, 2R)
+    q_des_dot: np.ndarray  # (N, 2R)
+    q_err: np.ndarray  # (N, 2R)
+    v_d: np.ndarray  # (N, R, 2)
+    v_d_dot: np.ndarray  # (N, R, 2)
+    v_err: np.ndarray  # (N, R, 2)
+    v_ref_base: np.ndarray  # (N, R, 2) the compensator's v_ref under the residual
+    v_ref: np.ndarray  # (N, R, 2) sent to the robots in the last step
+    prev_action: np.ndarray  # (N, R, 2) the last (clipped) action
 
 
 class Outputs(NamedTuple):
     """What a step returns besides the observation (written each step; the running
     indexes accumulate over the episode)."""
 
-    reward: np.ndarray  # (N, 3)
+    reward: np.ndarray  # (N, R)
     terminated: np.ndarray  # (N,) bool: collision or diverged
     truncated: np.ndarray  # (N,) bool: max_cycles reached and not terminated
     collision: np.ndarray  # (N,) bool
     diverged: np.ndarray  # (N,) bool: non-finite state, error above divergence, degenerate
     degenerate: np.ndarray  # (N,) bool: the measured triangle is degenerate
     iae_p: np.ndarray  # (N,) sum Ts ||e_P||
-    iae_s: np.ndarray  # (N,) sum Ts ||e_S||
+    iae_s: np.ndarray  # (N,) sum Ts ||e_S|| (e_S: q_err[3:], the followers' d_k errors too)
     itae_p: np.ndarray  # (N,) sum t Ts ||e_P||
     itae_s: np.ndarray  # (N,) sum t Ts ||e_S||
     sse_p: np.ndarray  # (N,) sum Ts ||e_P||^2
@@ -258,8 +267,8 @@ class _Work(NamedTuple):
     """What the stages of one call hand each other, row n - lo for formation n."""
 
     finite: np.ndarray  # (m,) bool: the state was finite (else zeroed: the episode ends)
-    cpsi: np.ndarray  # (m, 3) cos of the measured headings
-    spsi: np.ndarray  # (m, 3) sin
+    cpsi: np.ndarray  # (m, R) cos of the measured headings
+    spsi: np.ndarray  # (m, R) sin
     q_trig: np.ndarray  # (m, 4) the trig terms of J^-1 at the measured q (forward_trig)
     c_des: np.ndarray  # (m,) cos psiFd of the plan
     s_des: np.ndarray  # (m,) sin psiFd
@@ -277,7 +286,7 @@ _ARRAYS = {
              "payload_factor": ("float64", 1)},
     Plans: {"offset": ("float64", 2), "velocity": ("float64", 2), "terms": ("float64", 4),
             "times": ("float64", 2), "shapes": ("float64", 3), "transition": ("float64", 1),
-            "tables": ("float64", 3), "index": ("int64", 2)},
+            "tables": ("float64", 3), "index": ("int64", 2), "followers": ("float64", 2)},
     Control: {"kappa": ("float64", 1), "saturation": ("float64", 1), "rate_clip": ("float64", 1),
               "prev_v_d": ("float64", 3)},
     Compensation: {"theta": ("float64", 3), "bounds": ("float64", 4), "adapt": ("float64", 1),
@@ -344,6 +353,7 @@ class StepRecords(structref.StructRefProxy):
         for part, kind in zip(parts, _PARTS, strict=True):
             if type(part) is not kind:
                 raise TypeError(f"StepRecords: expected a {kind.__name__}, got {type(part).__name__}")
+        _check_counts(parts)
         self = make_step_records(*parts)  # cached: numba's default constructor compiles in every process
         self._parts = parts
         return self
@@ -362,6 +372,43 @@ class StepRecords(structref.StructRefProxy):
 
 
 _PARTS = (StepConfig, Robots, Plans, Control, Compensation, Signals, Outputs, World)
+
+#: (record, field): (axis of the N formations (None: none), axis of the robots, its length:
+#: "R", "2R" (one entry per q entry) or "2R-6" (the followers' d_k)) of the arrays indexed by
+#: those counts
+_COUNTED = {
+    **{(Robots, f): (1, 2, "R") for f in ("state", "trig")},
+    **{(Robots, f): (0, 1, "R") for f in ("ref_max", "delta", "coef", "a", "theta")},
+    (Plans, "followers"): (0, 1, "2R-6"),
+    (Control, "kappa"): (None, 0, "2R"), (Control, "saturation"): (None, 0, "2R"),
+    (Control, "prev_v_d"): (0, 1, "R"), (Compensation, "theta"): (0, 1, "R"),
+    (Compensation, "bounds"): (0, 2, "R"),
+    **{(Signals, f): (0, 1, "R") for f in ("pose", "velocity", "v_d", "v_d_dot", "v_err", "v_ref_base",
+                                           "v_ref", "prev_action")},
+    **{(Signals, f): (0, 1, "2R") for f in ("q", "q_des", "q_des_dot", "q_err")},
+    (Outputs, "reward"): (0, 1, "R"), (World, "clearance"): (0, 1, "R"),
+}
+
+
+def _check_counts(parts: tuple) -> None:
+    """ValueError naming the first array whose formation or robot count is not the robots'
+    state's (N, R): the step indexes them with those counts, unchecked (the zero-size
+    arrays of a record that is never read, e.g. no_control()'s, pass)."""
+    n, r = parts[1].state.shape[1:]
+    lengths = {"R": r, "2R": 2 * r, "2R-6": 2 * r - 6}
+    for part in parts:
+        for name in part._fields:
+            spec = _COUNTED.get((type(part), name))
+            if spec is None:
+                continue
+            ax_n, ax_r, kind = spec
+            value = getattr(part, name)
+            if value.size == 0 and type(part) is not Plans:
+                continue
+            want = lengths[kind]
+            if (ax_n is not None and value.shape[ax_n] != n) or value.shape[ax_r] != want:
+                raise ValueError(f"{type(part).__name__}.{name} has shape {value.shape}: expected {n} "
+                                 f"formations of {r} robots (axis {ax_r}: {want})")
 structref.define_proxy(StepRecords, StepRecordsType, ["config", "robots", "plans", "control", "compensation",
                                                      "signals", "outputs", "world"])
 
@@ -375,7 +422,7 @@ def make_step_records(config, robots, plans, control, compensation, signals, out
 
 def no_control() -> Control:
     """The Control record of the velocity layer (never read: zero-size arrays)."""
-    return Control(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 3, 2)))
+    return Control(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 3, 2)))  # (R: never read)
 
 
 def no_compensation() -> Compensation:
@@ -406,18 +453,19 @@ def _apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # pragma: no c
     v_base, v_ref, prev_a = sig.v_ref_base, sig.v_ref, sig.prev_action
     residual, scale = cfg.base != 0, cfg.residual_scale
     planning, control_layer = cfg.layer == PLANNING, cfg.layer == CONTROL
+    robots_per = v_ref.shape[1]
     if control_layer:
         _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
     for n in range(lo, hi):
         if payload_at[n] == steps[n]:  # a payload event (-1: none): before integrating
             f = payload_factor[n]
-            for i in range(3):
+            for i in range(robots_per):
                 for j in PAYLOAD_THETA:
                     theta[n, i, j] *= f
                 coefficients_row(theta[n, i], coef[n, i])
         if control_layer:
             continue  # (v_ref written by _control_layer_action)
-        for i in range(3):
+        for i in range(robots_per):
             for j in range(2):
                 u = min(max(action[n, i, j], -1.0), 1.0)
                 if planning:
@@ -441,10 +489,11 @@ def _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # prag
     v_d, v_d_dot, speed, dt = sig.v_d, sig.v_d_dot, cfg.point_speed, cfg.dt
     prev_vd, rate_clip = ctrl.prev_v_d, ctrl.rate_clip
     kind, theta, bounds, adapt, gains = comp
-    sat = np.empty((3, 2))
+    robots_per = v_ref.shape[1]
+    sat = np.empty((robots_per, 2))
     decay = leak_factors(adapt, dt)
     for n in range(lo, hi):
-        for i in range(3):
+        for i in range(robots_per):
             fwd = min(max(action[n, i, 0], -1.0), 1.0)
             left = min(max(action[n, i, 1], -1.0), 1.0)
             prev_a[n, i, 0], prev_a[n, i, 1] = fwd, left
@@ -452,7 +501,7 @@ def _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # prag
         differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
         saturation(v_d[n], vel[n], gains, sat)
         compensate(kind, theta[n], bounds[n], adapt, v_d[n], v_d_dot[n], vel[n], sat, dt, v_base[n], decay)
-        for i in range(3):
+        for i in range(robots_per):
             for j in range(2):
                 v_ref[n, i, j] = min(max(v_base[n, i, j], -ref_max[n, i, j]), ref_max[n, i, j])
 
@@ -461,10 +510,11 @@ def _control_layer_action(lo, hi, action, cfg, robots, sig, ctrl, comp):  # prag
 def _integrate(lo, hi, cfg, robots, sig):  # pragma: no cover - compiled
     """The robot layer: RK4 over Ts for the robots of formations lo..hi - 1 (leaving the
     headings' cos, sin in robots.trig), then the step counters."""
-    m = robots.state.shape[1] * 3
+    per = robots.state.shape[2]
+    m = robots.state.shape[1] * per
     rk4_range(robots.state.reshape(5, m), sig.v_ref.reshape(m, 2), robots.ref_max.reshape(m, 2),
               robots.delta.reshape(m, 2), robots.coef.reshape(m, 6), robots.a.reshape(m), cfg.dt,
-              cfg.substeps, robots.limits, robots.trig.reshape(2, m), 3 * lo, 3 * hi)
+              cfg.substeps, robots.limits, robots.trig.reshape(2, m), per * lo, per * hi)
     steps = robots.steps
     for n in range(lo, hi):
         steps[n] += 1
@@ -474,25 +524,28 @@ def _integrate(lo, hi, cfg, robots, sig):  # pragma: no cover - compiled
 def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no cover - compiled
     """Sensors and the measured formation: pose and velocity with the sensor noise drawn
     from (seed, episode, step) on STREAM_NOISE (BatchSimulator.measurement_noise's numbers
-    to the bit), q (eqs. 3-5), the trig terms of J^-1 and the degenerate flag. A non-finite
+    to the bit), q (eqs. 3-5; for R > 3 the followers' d_k in the measured triangle's frame),
+    the trig terms of J^-1 and the degenerate flag (the triangle's). A non-finite
     state (an unstable loop without limits) is zeroed first: the episode ends."""
     state, trig, steps = robots.state, robots.trig, robots.steps
     seeds, episodes = robots.seeds, robots.episodes
     pose, vel, q, degen = sig.pose, sig.velocity, sig.q, out.degenerate
     finite, cpsi, spsi, q_trig = w.finite, w.cpsi, w.spsi, w.q_trig
     noise, std = cfg.noise, cfg.noise_std
-    uni = np.empty(2 * NOISE_LANES)
-    words = np.empty(NOISE_LANES, np.uint64)  # the ziggurat's scratch
-    z = np.zeros(NOISE_LANES)  # stays 0 without noise
+    per = state.shape[2]
+    lanes = LANES_PER_ROBOT * per
+    uni = np.empty(2 * lanes)
+    words = np.empty(lanes, np.uint64)  # the ziggurat's scratch
+    z = np.zeros(lanes)  # stays 0 without noise
     stream = np.uint64(STREAM_NOISE)
-    x = np.empty(6)
+    x = np.empty(2 * per)
     for n in range(lo, hi):
         if not (stepping or active[n]):
             continue
         k = n - lo
         total = 0.0  # inf or NaN anywhere makes the sum non-finite
         for c in range(5):
-            for i in range(3):
+            for i in range(per):
                 total += state[c, n, i]
         finite[k] = math.isfinite(total)
         if not finite[k]:
@@ -503,7 +556,7 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
             box_muller_row(uni, z)
         elif noise == NOISE_ZIGGURAT:
             ziggurat_row(seeds[n], episodes[n], np.uint64(steps[n]), stream, z, words)
-        for i in range(3):
+        for i in range(per):
             for c in range(3):
                 pose[n, i, c] = state[c, n, i] + z[5 * i + c] * std[c]
             e_psi = z[5 * i + 2] * std[2]
@@ -526,15 +579,19 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
         r = forward_trig(x[0], x[1], x[2], x[3], x[4], x[5])
         q[n, 0], q[n, 1], q[n, 2], q[n, 3], q[n, 4], q[n, 5] = r[:6]
         q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3] = r[6:]
+        for i in range(3, per):  # the followers in the triangle's frame
+            q[n, 2 * i], q[n, 2 * i + 1] = follower_offset(r[8], r[9], x[2 * i] - q[n, 0],
+                                                           x[2 * i + 1] - q[n, 1])
         degen[n] = degenerate(x[0], x[1], x[2], x[3], x[4], x[5])
 
 
 @inline
 def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no cover - compiled
     """The planning layer at t = steps Ts (never drifts): q_des, q_des_dot from the
-    formation's table (row steps exactly) or its path and shape schedule. Returns OK or
-    PATH_STOPPED (a path that cannot continue)."""
-    offset, velocity, terms, times, shapes, transition, table, index = plans
+    formation's table (row steps exactly) or its path and shape schedule, then the
+    followers' held places (R > 3; rate 0). Returns OK or PATH_STOPPED (a path that cannot
+    continue)."""
+    offset, velocity, terms, times, shapes, transition, table, index, followers = plans
     amp, freq, phase = terms[0], terms[1], terms[2]
     steps, q_des, q_des_dot, dt = robots.steps, sig.q_des, sig.q_des_dot, cfg.dt
     c_out, s_out = w.c_des, w.s_des
@@ -549,6 +606,8 @@ def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no c
         else:  # (branching here, not in an inline helper, is free: see table_point)
             ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
             shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
+        for j in range(followers.shape[1]):
+            q_des[n, 6 + j], q_des_dot[n, 6 + j] = followers[n, j], 0.0
         c_out[n - lo], s_out[n - lo] = c_des, s_des
         if not ok:
             code = PATH_STOPPED
@@ -604,28 +663,44 @@ def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pra
 @inline
 def _control(lo, hi, stepping, active, cfg, ctrl, robots, sig, w):  # pragma: no cover - compiled
     """The formation error, then (compensation and residual layers) the control layer:
-    eq. 6, J^-1 and K_r^-1 (eq. 2) to v_d, its backward difference v_d_dot, v_err = v_d - v."""
+    eq. 6, J^-1 and K_r^-1 (eq. 2) to v_d, its backward difference v_d_dot, v_err = v_d - v.
+    (One implementation inlined twice: with the constant 3 the paper's triangle gets
+    constant loop bounds, as before R robots; the runtime count made this stage ~0.1 ms of
+    ~0.35 ms slower at N = 4096, measured with benchmarks/step_stages.py.)"""
+    per = sig.velocity.shape[1]
+    if per == 3:
+        _control_rows(lo, hi, stepping, active, cfg, ctrl, robots, sig, w, 3)
+    else:
+        _control_rows(lo, hi, stepping, active, cfg, ctrl, robots, sig, w, per)
+
+
+@inline
+def _control_rows(lo, hi, stepping, active, cfg, ctrl, robots, sig, w, per):  # pragma: no cover - compiled
+    """:func:`_control` for formations of ``per`` robots."""
     q, q_des, q_des_dot, q_err, vel = sig.q, sig.q_des, sig.q_des_dot, sig.q_err, sig.velocity
     v_d, v_d_dot, v_err = sig.v_d, sig.v_d_dot, sig.v_err
     kappa, sat, rate_clip, prev_vd = ctrl
     a, dt, control, cpsi, spsi, q_trig = robots.a, cfg.dt, cfg.control != 0, w.cpsi, w.spsi, w.q_trig
     agent_control = cfg.layer == CONTROL  # v_d is the agent's (set in _apply_action)
-    q_dot_ref = np.empty(6)
+    q_dot_ref, xd = np.empty(2 * per), np.empty(2 * per)
     for n in range(lo, hi):
         if not (stepping or active[n]):
             continue
         formation_error(q_des[n], q[n], q_err[n])
         if agent_control:
-            for i in range(3):
+            for i in range(per):
                 for j in range(2):
                     v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
         elif control:
             k = n - lo
             control_law(q_err[n], q_des_dot[n], kappa, sat, q_dot_ref)
-            robot_velocities(q[n], (q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3]), q_dot_ref,
-                             cpsi[k], spsi[k], a[n], v_d[n])
+            trig = (q_trig[k, 0], q_trig[k, 1], q_trig[k, 2], q_trig[k, 3])
+            if per == 3:
+                robot_velocities(q[n], trig, q_dot_ref, cpsi[k], spsi[k], a[n], v_d[n])
+            else:
+                cluster_velocities(q[n], trig, q_dot_ref, cpsi[k], spsi[k], a[n], v_d[n], xd)
             differentiate(v_d[n], prev_vd[n], dt, rate_clip, v_d_dot[n])
-            for i in range(3):
+            for i in range(per):
                 for j in range(2):
                     v_err[n, i, j] = v_d[n, i, j] - vel[n, i, j]
 
@@ -637,7 +712,7 @@ def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover -
     if cfg.base != 0:
         kind, theta, bounds, adapt, gains = comp
         v_d, v_d_dot, vel, v_base, dt = sig.v_d, sig.v_d_dot, sig.velocity, sig.v_ref_base, cfg.dt
-        sat = np.empty((3, 2))
+        sat = np.empty((vel.shape[1], 2))
         decay = leak_factors(adapt, dt)
         for n in range(lo, hi):
             if stepping or active[n]:
@@ -649,7 +724,8 @@ def _compensate(lo, hi, stepping, active, cfg, comp, sig):  # pragma: no cover -
 @inline
 def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no cover - compiled
     """The observation rows at the offsets of :data:`formation_env.envs.constants.OBS_FIELDS`
-    (the layout: :mod:`formation_env.envs.observation`)."""
+    (the layout: :mod:`formation_env.envs.observation`). R > 3: a follower's own error is
+    to its held place, and its robot-id entries are all 0 (the layout does not grow with R)."""
     clip, control, base = cfg.obs_clip, cfg.control != 0, cfg.base != 0 or cfg.layer == CONTROL
     inv_v_max, inv_acc = cfg.inv_v_max, cfg.inv_acc_scale
     inv_err, inv_qdot = cfg.inv_err_scale, cfg.inv_qdot_scale
@@ -664,11 +740,16 @@ def _observe(lo, hi, stepping, active, obs, cfg, robots, sig, w):  # pragma: no 
         xd = inverse_cs(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 3], q_des[n, 4], q_des[n, 5])
         # path heading pi/2 - psiFd as (cos, sin) = (sin psiFd, cos psiFd)
         c_path, s_path = s_des, c_des
-        for i in range(3):
+        for i in range(pose.shape[1]):
             for j in range(6):
                 _put(obs, n, i, OBS_Q_ERR + j, q_err[n, j] * inv_err[j], clip)
                 _put(obs, n, i, OBS_Q_DES_DOT + j, q_des_dot[n, j] * inv_qdot[j], clip)
-            dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
+            if i < 3:
+                dx, dy = xd[2 * i] - pose[n, i, 0], xd[2 * i + 1] - pose[n, i, 1]
+            else:  # a follower: its held place in the desired triangle's frame
+                px, py = follower_point(q_des[n, 0], q_des[n, 1], c_des, s_des, q_des[n, 2 * i],
+                                        q_des[n, 2 * i + 1])
+                dx, dy = px - pose[n, i, 0], py - pose[n, i, 1]
             _put(obs, n, i, OBS_OWN_ERROR, cpsi[k, i] * dx + spsi[k, i] * dy, clip)  # own position error,
             _put(obs, n, i, OBS_OWN_ERROR + 1, -spsi[k, i] * dx + cpsi[k, i] * dy, clip)  # robot frame
             # sin, cos of (path heading - own heading), by the difference formulas
@@ -716,7 +797,7 @@ def _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w):  # pragma
         nc, ns = (counts[n, 0], counts[n, 1]) if has_world else (0, 0)
         circ, seg = circles[n, :nc], segments[n, :ns]
         o, lam = (state[n, 0] / offset_max, state[n, 1]) if has_world else (0.0, 0.0)
-        for i in range(3):
+        for i in range(pose.shape[1]):
             _put(obs, n, i, base, along, clip)
             _put(obs, n, i, base + 1, left, clip)
             obs[n, i, base + 2], obs[n, i, base + 3] = o, lam
@@ -751,7 +832,18 @@ def _observe_world(lo, hi, stepping, active, obs, cfg, world, sig, w):  # pragma
 @inline
 def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover - compiled
     """After a step: reward (RewardWeights), episode end (collision with a robot or an
-    obstacle, divergence, truncation) and the running indexes (the World's too)."""
+    obstacle, divergence, truncation) and the running indexes (the World's too). (Inlined
+    with the constant 3 for the paper's triangle, as :func:`_control`.)"""
+    per = robots.state.shape[2]
+    if per == 3:
+        _reward_rows(lo, hi, cfg, robots, sig, out, world, w, 3)
+    else:
+        _reward_rows(lo, hi, cfg, robots, sig, out, world, w, per)
+
+
+@inline
+def _reward_rows(lo, hi, cfg, robots, sig, out, world, w, per):  # pragma: no cover - compiled
+    """:func:`_reward_done` for formations of ``per`` robots."""
     state, steps, finite = robots.state, robots.steps, w.finite
     q_err, prev_a, v_ref, v_err = sig.q_err, sig.prev_action, sig.v_ref, sig.v_err
     dt, control, max_cycles = cfg.dt, cfg.control != 0, cfg.max_cycles
@@ -770,15 +862,19 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
     region_time, iae_p_in, iae_s_in, base_shape, q_des = world.region_time, world.iae_p_region, \
         world.iae_s_region, world.base_shape, sig.q_des
     in_region = w.region
+    width = 2 * per
     for n in range(lo, hi):
         t = steps[n] * dt
         e_p = math.sqrt(q_err[n, 0] ** 2 + q_err[n, 1] ** 2 + q_err[n, 2] ** 2)
-        e_s = math.sqrt(q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2)
-        d2_min = math.inf  # squared: no square roots
-        for i in range(3):
-            k = (i + 1) % 3
-            dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
-            d2_min = min(d2_min, dx * dx + dy * dy)
+        e_s2 = q_err[n, 3] ** 2 + q_err[n, 4] ** 2 + q_err[n, 5] ** 2  # the triangle's shape,
+        for j in range(6, width):  # then the followers' d_k
+            e_s2 += q_err[n, j] ** 2
+        e_s = math.sqrt(e_s2)
+        d2_min = math.inf  # squared: no square roots; every pair (min: order-free)
+        for i in range(per):
+            for k in range(i + 1, per):
+                dx, dy = state[0, n, i] - state[0, n, k], state[1, n, i] - state[1, n, k]
+                d2_min = min(d2_min, dx * dx + dy * dy)
         collision = d2_min < collision_d * collision_d
         if counts.shape[0] != 0:  # a scenario with obstacles (zero-size: none)
             hit = False
@@ -809,7 +905,7 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
         near = counts.shape[0] != 0 and counts[n, 0] + counts[n, 1] != 0
         if counts.shape[0] != 0:
             change = abs(plan_state[n, 0]) + plan_state[n, 1]
-        for i in range(3):
+        for i in range(per):
             cost = w_pose * e_p + w_shape * e_s + w_deviation * change
             if near:  # the robot's own closeness to an obstacle, 0 beyond PROXIMITY_RANGE
                 cost += w_proximity * max(0.0, 1.0 - clearance[n, i] * inv_proximity)
@@ -824,7 +920,7 @@ def _reward_done(lo, hi, cfg, robots, sig, out, world, w):  # pragma: no cover -
         itae_s[n] += dt * t * e_s
         sse_p[n] += dt * (e_p * e_p)
         sse_s[n] += dt * (e_s * e_s)
-        effort_sum[n] += dt * (effort / 3.0)
+        effort_sum[n] += dt * (effort / per)
 
 
 @inline
@@ -832,7 +928,7 @@ def _obstacles_after_step(n, state, circles, segments, radius, clearance, min_cl
     """Each robot's clearance (its footprint to the nearest obstacle) after the step, the
     episode's running minimum; True if one touches (clearance < 0)."""
     hit = False
-    for i in range(3):
+    for i in range(state.shape[2]):
         d = clearance_of(state[0, n, i], state[1, n, i], circles, segments, radius)
         clearance[n, i] = d
         min_clr[n] = min(min_clr[n], d)
@@ -854,8 +950,8 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     Args:
         stepping: advance every formation by Ts first (else only observe ``active`` ones).
         active: (N,) bool, formations to observe when not stepping.
-        action: (N, 3, 2) normalised actions (read when stepping).
-        obs: (N, 3, D) float32 output (a new array each step: an argument, not a record).
+        action: (N, R, 2) normalised actions (read when stepping).
+        obs: (N, R, D) float32 output (a new array each step: an argument, not a record).
         records: :class:`StepRecords`, read and written in place.
         lo, hi: the formations this call handles.
     Returns:
@@ -866,7 +962,8 @@ def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cove
     world = records.world
     lo, hi = max(lo, 0), min(hi, robots.state.shape[1])
     m = max(hi - lo, 0)
-    w = _Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
+    per = robots.state.shape[2]
+    w = _Work(np.empty(m, np.bool_), np.empty((m, per)), np.empty((m, per)), np.empty((m, 4)), np.empty(m),
               np.empty(m), np.zeros(m, np.bool_))
     if stepping:  # the caller has checked that every action is finite
         _apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
@@ -915,6 +1012,8 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
         family: (m,) int64 output, the drawn family (index into the spec's families).
     """
     robots, plans, out, sig = records.robots, records.plans, records.outputs, records.signals
+    if robots.state.shape[2] != 3:  # it places the paper's triangle (the caller checks too)
+        return NOT_RESTARTED
     seeds, episodes = robots.seeds, robots.episodes
     m = idx.shape[0]
     u = np.empty((m, lanes))
@@ -948,7 +1047,7 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
             delta[n, i, 0], delta[n, i, 1] = 0.0, 0.0
     start_episodes(idx, seeds, episodes, pose0, np.zeros((m, 3, 2)), nominal, rand, robots.state,
                    robots.theta, robots.payload_at, robots.payload_factor, robots.coef, robots.steps)
-    p_offset, p_velocity, p_terms, p_times, p_shapes, p_transition, _, index = plans
+    p_offset, p_velocity, p_terms, p_times, p_shapes, p_transition, _, index, _ = plans
     k_all, m_all = p_terms.shape[3], p_times.shape[1]
     prev_a = sig.prev_action
     for j in range(m):

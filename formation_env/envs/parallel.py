@@ -19,7 +19,7 @@ AGENTS = ("robot_0", "robot_1", "robot_2")
 
 
 class FormationParallelEnv(RenderMixin, ParallelEnv):
-    """Three unicycle robots keeping a formation along a planned path (the paper's task).
+    """Three (or R) unicycle robots keeping a formation along a planned path (the paper's task).
 
     ## Description
     A formation of three unicycle-like robots (kinematics eq. 1, velocity-input dynamics
@@ -57,6 +57,17 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
 
     Positions and velocities are measured (sensor noise per scenario).
 
+    ## R robots
+    ``num_robots=R`` (R >= 3; agents ``robot_0`` ... ``robot_{R-1}``): robots 1-3 are the
+    paper's triangle, robot k >= 4 holds its place d_k in the triangle's frame
+    (``formation_shape``, default the regular polygon of 1 m sides; q has 2R entries). Each
+    agent's observation keeps the layout and size above whatever R: entries 0-11 are the
+    triangle's (the formation's pose and shape), 12-13 the agent's own position error
+    (a follower's: to its place), 18-20 the one-hot of R1-R3, all 0 for a follower. e_S in
+    the reward includes the followers' d_k errors; any two robots closer than
+    ``collision_distance`` end the episode. Not for R > 3: obstacle scenarios, the
+    ``planning`` layer, tabulated trajectories (ConfigError).
+
     ## Rewards
     Per agent i and step of Ts = 0.1 s:
     ``-Ts (||e_P|| + ||e_S|| + 0.1 ||v_d,i - v_i|| + 0.01 ||a_i||^2) - 10 [failure]``:
@@ -86,7 +97,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     :class:`formation_env.envs.core.FormationCore` (robot, dt, substeps, kappa, residual_base,
     residual_scale, estimate_error, reward, collision_distance, divergence_error,
     noise_method, num_threads, obs_history, online_planner, reactive_planner, obstacle_obs,
-    lidar_rays, lidar_range).
+    lidar_rays, lidar_range, num_robots, formation_shape).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "name": "formation_v0",
@@ -98,16 +109,17 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
         self.core = make_core(1, "parallel_env", scenario=scenario, action_layer=action_layer,
                               max_cycles=max_cycles, **kwargs)
         self.render_mode = check_render_mode(render_mode)
-        self.possible_agents = list(AGENTS)
+        r = self.core.num_robots
+        self.possible_agents = list(AGENTS) if r == 3 else [f"robot_{i}" for i in range(r)]
         self.agents: list[str] = []
         d = self.core.obs_dim
         obs_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_spaces = dict.fromkeys(self.possible_agents, obs_space)
         self.action_spaces = dict.fromkeys(self.possible_agents, act_space)
-        self.state_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (3 * d,), np.float32)
-        self._obs = np.zeros((3, d), np.float32)
-        self._action = np.zeros((1, 3, 2))
+        self.state_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (r * d,), np.float32)
+        self._obs = np.zeros((r, d), np.float32)
+        self._action = np.zeros((1, r, 2))
 
     @property
     def max_cycles(self) -> int:
@@ -162,8 +174,16 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _gather(self, actions: dict[str, np.ndarray]) -> np.ndarray:
-        """The three agents' actions as (1, 3, 2); clear errors for missing or extra agents
-        and wrong shapes (NaN/inf: the core)."""
+        """The agents' actions as (1, R, 2); clear errors for missing or extra agents and
+        wrong shapes (NaN/inf: the core). (R = 3, the paper's: an unrolled fast path.)"""
+        agents = self.possible_agents
+        if len(agents) != 3:
+            if not (isinstance(actions, dict) and len(actions) == len(agents)
+                    and all(a in actions for a in agents)):
+                got = sorted(actions) if isinstance(actions, dict) else type(actions).__name__
+                raise InputError(f"actions must be a dict with exactly the keys {agents}, got {got}")
+            self._action[0] = [action_array(actions[a], (2,), f"action of {a}") for a in agents]
+            return self._action
         try:
             a0, a1, a2 = actions["robot_0"], actions["robot_1"], actions["robot_2"]
         except (KeyError, TypeError):
@@ -180,7 +200,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
         return self._action
 
     def state(self) -> np.ndarray:
-        """Global state: the three agents' observations concatenated, (3 D,) float32."""
+        """Global state: the R agents' observations concatenated, (R D,) float32."""
         return self._obs.reshape(-1).copy()
 
 

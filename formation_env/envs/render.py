@@ -41,11 +41,13 @@ from typing import Any
 
 import numpy as np
 
+from formation_env import geometry
 from formation_env.errors import ConfigError, InputError
 from formation_env.validation import as_finite_array
 
 __all__ = ["ACTUAL_EDGE", "CENTROID_COLOUR", "DESIRED_EDGE", "DESIRED_FILL", "OBSTACLE_COLOUR",
-           "PATH_COLOUR", "REFERENCE_COLOUR", "ROBOT_COLOURS", "VIEWS", "FormationRenderer"]
+           "FOLLOWER_COLOUR", "PATH_COLOUR", "REFERENCE_COLOUR", "ROBOT_COLOURS", "VIEWS",
+           "FormationRenderer"]
 
 #: Fill of the desired triangle (opaque, drawn above the grid and the desired path).
 DESIRED_FILL = "#d3d3d3"
@@ -55,6 +57,8 @@ DESIRED_EDGE = "#a8a8a8"
 ACTUAL_EDGE = "#303030"
 #: Marker and trail colour of robots R1, R2, R3 (matplotlib tab:blue, tab:orange, tab:green).
 ROBOT_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c")
+#: Marker and trail colour of the followers R4 ... (num_robots > 3; tab:grey).
+FOLLOWER_COLOUR = "#7f7f7f"
 #: The desired centroid path, a wide pale band under the thin centroid trail so that both
 #: show where the formation tracks well (light tab:purple, apart from the robots' colours).
 PATH_COLOUR = "#c5b0d5"
@@ -127,8 +131,9 @@ class FormationRenderer:
 
     def __init__(self, width: int = 480, height: int = 480, trail: int = 200, view: str = "follow",
                  follow_width: float = 8.0, show_path: bool = True, show_desired: bool = True,
-                 show_legend: bool = True) -> None:
-        for name, value, low in (("width", width, 1), ("height", height, 1), ("trail", trail, 0)):
+                 show_legend: bool = True, num_robots: int = 3) -> None:
+        for name, value, low in (("width", width, 1), ("height", height, 1), ("trail", trail, 0),
+                                 ("num_robots", num_robots, 3)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
         if not isinstance(view, str) or view not in VIEWS:
@@ -151,8 +156,9 @@ class FormationRenderer:
         self.show_path = bool(show_path)
         self.show_desired = bool(show_desired)
         self.show_legend = bool(show_legend)
-        # Trails: the oldest-first positions of the last `trail` draws, (trail, 3, 2) [m].
-        self._trail_buf = np.empty((self.trail, 3, 2))
+        self.num_robots = int(num_robots)
+        # Trails: the oldest-first positions of the last `trail` draws, (trail, R, 2) [m].
+        self._trail_buf = np.empty((self.trail, self.num_robots, 2))
         self._trail_n = 0
         # The centroid trail grows (doubling) up to _CENTROID_TRAIL_MAX positions.
         self._centroid_buf = np.empty((64, 2))
@@ -208,9 +214,11 @@ class FormationRenderer:
         """Append the robots' and centroid's positions to the trails and render a frame.
 
         Args:
-            pose: (3, 3) actual ``[x, y, psi]`` of each robot's point of interest
-                [m, m, rad]; psi counter-clockwise from +x.
-            desired: (6,) desired robot positions ``[x1 y1 x2 y2 x3 y3]`` [m].
+            pose: (R, 3) actual ``[x, y, psi]`` of each robot's point of interest
+                [m, m, rad]; psi counter-clockwise from +x (R = num_robots).
+            desired: (2R,) desired robot positions ``[x1 y1 x2 y2 ...]`` [m]. The
+                formations are outlined as the triangle R1 R2 R3 (R = 3) or the desired
+                points' convex hull, the actual robots joined in the same order.
             t: simulation time [s], printed as ``"t = 12.3 s"``.
             reference: (2,) the references' centroid [m] when an on-line planner changed
                 them (appended to its dotted trail; None: nothing appended).
@@ -222,12 +230,13 @@ class FormationRenderer:
             InputError: (a ValueError) naming the argument if it has the wrong shape or
                 holds NaN or inf.
         """
+        r = self.num_robots
         pose = as_finite_array(pose, "pose")
-        if pose.shape != (3, 3):
-            raise InputError(f"pose must have shape (3, 3) [x, y, psi] per robot, got {pose.shape}")
+        if pose.shape != (r, 3):
+            raise InputError(f"pose must have shape ({r}, 3) [x, y, psi] per robot, got {pose.shape}")
         desired = as_finite_array(desired, "desired")
-        if desired.shape != (6,):
-            raise InputError(f"desired must have shape (6,) [x1 y1 x2 y2 x3 y3], got {desired.shape}")
+        if desired.shape != (2 * r,):
+            raise InputError(f"desired must have shape ({2 * r},) [x1 y1 x2 y2 ...], got {desired.shape}")
         try:
             t_f = float(t)
         except (TypeError, ValueError):
@@ -247,7 +256,7 @@ class FormationRenderer:
             self._reference.append(reference)
             ref = np.array(self._reference)
             self._reference_line.set_data(ref[:, 0], ref[:, 1])
-        xy_d = desired.reshape(3, 2)
+        xy_d = desired.reshape(r, 2)
         if self.view == "follow":
             cx, cy = pose[:, :2].mean(axis=0)
             self._set_camera(cx, cy, 0.5 * self.follow_width)
@@ -256,12 +265,13 @@ class FormationRenderer:
                 self._camera = self._frame_path(pose[:, :2], xy_d)
             self._set_camera(*self._camera)
 
+        order = [0, 1, 2] if r == 3 else geometry.hull_order(xy_d).tolist()
         if self.show_desired:
-            self._desired_patch.set_xy(xy_d)
-        closed = pose[[0, 1, 2, 0], :2]
+            self._desired_patch.set_xy(xy_d[order])
+        closed = pose[[*order, order[0]], :2]
         self._actual_line.set_data(closed[:, 0], closed[:, 1])
         cos, sin = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-        for i in range(3):
+        for i in range(r):
             rot = np.array([[cos[i], -sin[i]], [sin[i], cos[i]]])
             self._markers[i].set_xy(pose[i, :2] + self._arrow_len * _ARROW @ rot.T)
             pts = self._trail_buf[: self._trail_n, i]
@@ -423,7 +433,8 @@ class FormationRenderer:
         ax.add_patch(self._desired_patch)
         self._trails = []
         self._markers = []
-        for colour in ROBOT_COLOURS:
+        colours = self._colours()
+        for colour in colours:
             line = Line2D([], [], color=colour, linewidth=1.0, zorder=2, solid_capstyle="round")
             ax.add_line(line)
             self._trails.append(line)
@@ -439,7 +450,7 @@ class FormationRenderer:
         self._actual_line = Line2D([], [], color=ACTUAL_EDGE, linewidth=1.5, linestyle=(0, (5, 3)),
                                    zorder=3)
         ax.add_line(self._actual_line)
-        for colour in ROBOT_COLOURS:
+        for colour in colours:
             marker = Polygon(np.zeros((4, 2)), closed=True, facecolor=colour, edgecolor="black",
                              linewidth=0.8, zorder=4)
             ax.add_patch(marker)
@@ -455,6 +466,10 @@ class FormationRenderer:
         self._fig, self._canvas, self._ax = fig, canvas, ax
         self._limits: tuple[float, float, float, float] | None = None
         self._half_w: float | None = None
+
+    def _colours(self) -> list[str]:
+        """Each robot's marker and trail colour: R1-R3 the paper's, the followers grey."""
+        return [*ROBOT_COLOURS, *[FOLLOWER_COLOUR] * (self.num_robots - 3)]
 
     def _draw_obstacles(self) -> None:
         """Replace the drawn obstacles by the episode's (static: drawn once per reset)."""
@@ -493,6 +508,10 @@ class FormationRenderer:
         handles += [Line2D([], [], color=c, marker=">", markersize=6, markeredgecolor="black",
                            markeredgewidth=0.6, linewidth=1.0, label=f"R{i + 1}")
                     for i, c in enumerate(ROBOT_COLOURS)]
+        if self.num_robots > 3:
+            handles.append(Line2D([], [], color=FOLLOWER_COLOUR, marker=">", markersize=6,
+                                  markeredgecolor="black", markeredgewidth=0.6, linewidth=1.0,
+                                  label=f"R4-R{self.num_robots}"))
         fig = Figure(figsize=((self.width + 1e-4) / _DPI, (self.height + 1e-4) / _DPI), dpi=_DPI,
                      facecolor=(1.0, 1.0, 1.0, 0.0))
         canvas = FigureCanvasAgg(fig)

@@ -1,7 +1,8 @@
 """A native Stable-Baselines3 VecEnv: every robot of every formation is one slot.
 
-``make_vec_env(num_envs, **kwargs)`` gives 3 * num_envs slots (parameter sharing: one policy
-acts for each robot on its own observation); slot 3 k + i is robot i of formation k. It
+``make_vec_env(num_envs, **kwargs)`` gives R * num_envs slots (parameter sharing: one policy
+acts for each robot on its own observation; R = 3 unless ``num_robots``); slot R k + i is
+robot i of formation k. It
 follows SB3's DummyVecEnv conventions: auto-reset on done, ``terminal_observation`` and
 ``TimeLimit.truncated`` in the infos of the finished slots, ``reset_infos``, and seeding via
 ``VecEnv.seed(s)`` (which ``PPO(..., seed=s)`` calls): formation k then gets seed s + k.
@@ -51,7 +52,7 @@ __all__ = ["FormationVecEnv", "make_vec_env"]
 
 
 class FormationVecEnv(VecEnv):
-    """3 * num_formations slots over one batched :class:`FormationCore`.
+    """R * num_formations slots (R robots per formation) over one batched :class:`FormationCore`.
 
     Args:
         num_formations: formations simulated side by side.
@@ -67,10 +68,11 @@ class FormationVecEnv(VecEnv):
             seed_key(eval_seed, "eval_seed")
         self.core: FormationCore = make_core(num_formations, "make_vec_env", **kwargs)
         self.eval_seed = eval_seed
-        d = self.core.obs_dim
-        super().__init__(3 * self.core.n, spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32),
+        d, r = self.core.obs_dim, self.core.num_robots
+        self._r = r
+        super().__init__(r * self.core.n, spaces.Box(-OBS_CLIP, OBS_CLIP, (d,), np.float32),
                          spaces.Box(-1.0, 1.0, (2,), np.float32))
-        self._actions = np.zeros((self.core.n, 3, 2))
+        self._actions = np.zeros((self.core.n, r, 2))
         self._obs = np.zeros((self.num_envs, d), np.float32)
         # each slot's running return, float32 like VecMonitor's (same sums, same order)
         self._returns = np.zeros(self.num_envs, np.float32)
@@ -99,7 +101,7 @@ class FormationVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = action_array(actions, (self.num_envs, 2), "actions", "(one [u, w] per robot slot)")
-        self._actions = a.reshape(self.core.n, 3, 2)  # NaN/inf are rejected by core.step
+        self._actions = a.reshape(self.core.n, self._r, 2)  # NaN/inf are rejected by core.step
 
     def step_wait(self):
         core = self.core
@@ -109,33 +111,34 @@ class FormationVecEnv(VecEnv):
         done = term | trunc
         rewards = out.reward.astype(np.float32).reshape(-1)
         self._returns += rewards  # one vector add; per-slot Python work only for finished slots
-        dones = np.repeat(done, 3)
-        # Slots that did not finish share one empty dict (a fresh one per step): 3 N fresh
+        r = self._r
+        dones = np.repeat(done, r)
+        # Slots that did not finish share one empty dict (a fresh one per step): R N fresh
         # dicts cost ~0.45 ms at N = 4096, a sixth of a step. SB3 only reads those infos
         # (its wrappers copy an info before adding to it); copy one before writing into it.
         infos: list[dict[str, Any]] = [{}] * self.num_envs
         constraints = core.constraints()
         if constraints is not None:  # safe-control-gym's keys, each robot slot its own constraint
             values = constraints[0].reshape(-1, 1)
-            violation = np.repeat(constraints[1], 3).astype(int).tolist()
+            violation = np.repeat(constraints[1], r).astype(int).tolist()
             infos = [{"constraint_values": values[j], "constraint_violation": violation[j]}
                      for j in range(self.num_envs)]
         if done.any():
             idx = np.flatnonzero(done)
-            final = list(obs[idx].reshape(3 * idx.size, -1))  # one copy, a row view per slot
+            final = list(obs[idx].reshape(r * idx.size, -1))  # one copy, a row view per slot
             metrics = core.episode_metrics(idx)
             names = list(metrics)
             columns = [v.tolist() for v in metrics.values()]
             episodes = [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
             limit = (trunc[idx] & ~term[idx]).tolist()
-            per_robot = self._returns.reshape(-1, 3)  # a view: (formation, robot)
+            per_robot = self._returns.reshape(-1, r)  # a view: (formation, robot)
             returns = per_robot[idx].tolist()  # the exact float32 sums, as Python floats
             per_robot[idx] = 0.0
             lengths = core.steps[idx].tolist()  # steps since the reset, before restart
             elapsed = round(time.time() - self._t_start, 6)
             for j, k in enumerate(idx.tolist()):
-                for i in range(3):
-                    infos[3 * k + i] = {**infos[3 * k + i], "terminal_observation": final[3 * j + i],
+                for i in range(r):
+                    infos[r * k + i] = {**infos[r * k + i], "terminal_observation": final[r * j + i],
                                         "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j],
                                         "episode": {"r": returns[j][i], "l": lengths[j], "t": elapsed}}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
@@ -215,5 +218,5 @@ _VEC_SETTABLE = ("eval_seed", "render_mode")
 
 
 def make_vec_env(num_envs: int, **kwargs: Any) -> FormationVecEnv:
-    """A native SB3 VecEnv over ``num_envs`` formations (3 * num_envs robot slots)."""
+    """A native SB3 VecEnv over ``num_envs`` formations (R * num_envs robot slots, R = num_robots)."""
     return FormationVecEnv(num_envs, **kwargs)

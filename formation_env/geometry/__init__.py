@@ -9,6 +9,7 @@
 from formation_env.geometry.cluster import (
     column,
     forward_n,
+    hull_order,
     inverse_jacobian_n,
     inverse_n,
     jacobian_n,
@@ -40,6 +41,7 @@ __all__ = [
     "degenerate_mask",
     "forward",
     "forward_n",
+    "hull_order",
     "infeasible_shape_mask",
     "inverse",
     "inverse_jacobian",

@@ -77,6 +77,7 @@ from formation_env.validation import as_finite_array, config_int, config_real
 __all__ = [
     "column",
     "forward_n",
+    "hull_order",
     "inverse_jacobian_n",
     "inverse_n",
     "jacobian_n",
@@ -345,3 +346,23 @@ def column(R: int, spacing: float, *, offset: float | None = None) -> np.ndarray
     pts = [(0.0, 0.0), (-offset, -spacing), (offset, -2.0 * spacing)]
     pts += [(0.0, -(k - 1) * spacing) for k in range(4, R + 1)]
     return _shape_from_points(np.array(pts))
+
+
+def hull_order(points: np.ndarray) -> np.ndarray:
+    """Indices of the convex hull of (M, 2) points [m], counter-clockwise (Andrew's monotone
+    chain): the outline drawn for an R-robot formation (Fig. 3 panels, the env's render)."""
+    idx = sorted(range(len(points)), key=lambda i: (points[i, 0], points[i, 1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        (ox, oy), (ax_, ay), (bx, by) = points[o], points[a], points[b]
+        return (ax_ - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+    chain: list[int] = []
+    for part in (idx, idx[::-1]):  # lower, then upper hull
+        start = len(chain)
+        for i in part:
+            while len(chain) >= start + 2 and cross(chain[-2], chain[-1], i) <= 0:
+                chain.pop()
+            chain.append(i)
+        chain.pop()  # each part's last point starts the other
+    return np.array(chain)

@@ -174,6 +174,31 @@ def inverse_jacobian(q, out):  # pragma: no cover - compiled
             out[r, k] = col[r]
 
 
+
+# ------------------------------------------------------------------ followers (R > 3 robots)
+# Robot k >= 4 of an R-robot formation stands at d_k = (lateral, longitudinal) [m] in the
+# leading triangle's frame (formation_env.geometry.cluster): x_k = c + Rot(psiF) d_k,
+# Rot = [[cos, sin], [-sin, cos]] (c, s: cos psiF, sin psiF). The env's step uses these;
+# geometry.cluster's numpy functions are the reference they are tested against.
+@inline
+def follower_offset(c, s, dx, dy):  # pragma: no cover - compiled
+    """d_k = Rot(psiF)^T (x_k - centroid) from (dx, dy) = x_k - centroid [m]."""
+    return c * dx - s * dy, s * dx + c * dy
+
+
+@inline
+def follower_point(xf, yf, c, s, lat, lon):  # pragma: no cover - compiled
+    """x_k = centroid + Rot(psiF) d_k [m] (the inverse of :func:`follower_offset`)."""
+    return xf + lat * c + lon * s, yf - lat * s + lon * c
+
+
+@inline
+def follower_rate(c, s, lat, lon, vx, vy, w, lat_dot, lon_dot):  # pragma: no cover - compiled
+    """x_k' [m/s] = J^-1's follower rows applied to q_dot: the centroid's (vx, vy), the
+    frame's turn w = psiF' (dRot/dpsiF d_k) and d_k' = (lat_dot, lon_dot) rotated."""
+    return (vx + (-lat * s + lon * c) * w + c * lat_dot + s * lon_dot,
+            vy + (-lat * c - lon * s) * w - s * lat_dot + c * lon_dot)
+
 # ------------------------------------------------------------------ batch loops (numpy API)
 @jit
 def map_batch(inverse_map, x, out):  # pragma: no cover - compiled
