@@ -45,9 +45,11 @@ LAYERS = ("velocity", "compensation", "residual")
 
 
 def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
-                  noise: str = DEFAULT_NOISE_METHOD) -> float:
-    """Median steps/s of one ``parallel_env`` (auto-reset when the episode ends)."""
-    env = formation_env.parallel_env(action_layer=layer, scenario=scenario, noise_method=noise)
+                  noise: str = DEFAULT_NOISE_METHOD, robots: int = 3) -> float:
+    """Median steps/s of one ``parallel_env`` of ``robots`` robots (auto-reset when the
+    episode ends)."""
+    kwargs = {"num_robots": robots} if robots != 3 else {}  # (the default: any version)
+    env = formation_env.parallel_env(action_layer=layer, scenario=scenario, noise_method=noise, **kwargs)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents}
@@ -66,14 +68,17 @@ def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
 
 
 def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
-             threads: int = 1) -> float:
-    """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included)."""
-    kwargs = {"num_threads": threads} if threads != 1 else {}  # (the default: any version)
+             threads: int = 1, robots: int = 3) -> float:
+    """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included; one
+    env-step: a formation of ``robots`` robots advances Ts)."""
+    kwargs = {"num_threads": threads} if threads != 1 else {}  # (the defaults: any version)
+    if robots != 3:
+        kwargs["num_robots"] = robots
     venv = make_vec_env(n, action_layer=layer, scenario=scenario, noise_method=noise, **kwargs)
     venv.seed(0)
     venv.reset()
     rng = np.random.default_rng(0)
-    pool = [rng.uniform(-1, 1, (3 * n, 2)).astype(np.float32) for _ in range(8)]
+    pool = [rng.uniform(-1, 1, (robots * n, 2)).astype(np.float32) for _ in range(8)]
     count = 0
 
     def step() -> int:

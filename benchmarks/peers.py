@@ -95,10 +95,11 @@ def vmas_navigation_steps_per_sec_samples(
     repeats: int = 5,
     warmup_steps: int = 5,
     seed: int = 0,
+    n_agents: int = 3,
 ) -> list[float]:
     """Env-steps/s (``num_envs * steps / time``) of each timing window for VMAS navigation.
 
-    ``n_agents=3``, CPU, continuous actions, batched ``num_envs``, infinite horizon
+    ``n_agents`` (3: the formation's robots), CPU, continuous actions, batched ``num_envs``, infinite horizon
     (``max_steps=None``) and no resets, as in VMAS's own benchmarks. Random action
     tensors are made up front. ``threads`` sets ``torch.set_num_threads`` for the
     run (restored afterwards); ``None`` leaves torch's setting alone.
@@ -116,7 +117,7 @@ def vmas_navigation_steps_per_sec_samples(
             device="cpu",
             continuous_actions=True,
             seed=seed,
-            n_agents=3,
+            n_agents=n_agents,
         )
         env.reset()
         pool = [env.get_random_actions() for _ in range(8)]
@@ -138,11 +139,12 @@ def vmas_navigation_steps_per_sec_samples(
 
 
 def vmas_navigation_steps_per_sec(
-    num_envs: int = 4096, seconds: float = 3.0, threads: int | None = 1, repeats: int = 5
+    num_envs: int = 4096, seconds: float = 3.0, threads: int | None = 1, repeats: int = 5,
+    n_agents: int = 3,
 ) -> float:
     """Median env-steps/s for VMAS navigation (see the ``_samples`` variant)."""
     return statistics.median(
-        vmas_navigation_steps_per_sec_samples(num_envs, seconds, threads, repeats)
+        vmas_navigation_steps_per_sec_samples(num_envs, seconds, threads, repeats, n_agents=n_agents)
     )
 
 

@@ -31,8 +31,8 @@ def _upto(S, active, action, obs, records, lo, hi):  # pragma: no cover - compil
     cfg, robots, plans = records.config, records.robots, records.plans
     ctrl, comp, sig, out = records.control, records.compensation, records.signals, records.outputs
     world = records.world
-    m = hi - lo
-    w = K._Work(np.empty(m, np.bool_), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)), np.empty(m),
+    m, per = hi - lo, robots.state.shape[2]
+    w = K._Work(np.empty(m, np.bool_), np.empty((m, per)), np.empty((m, per)), np.empty((m, 4)), np.empty(m),
                 np.empty(m), np.zeros(m, np.bool_))
     if S >= 1:
         K._apply_action(lo, hi, action, cfg, robots, sig, ctrl, comp)
