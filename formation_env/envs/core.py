@@ -329,6 +329,7 @@ class FormationCore:
         # as a reset needs more rows
         self._world = world_record(self.reactive_planner, NO_PLANNER, 0, 0, 0)
         self._scene_rows = np.zeros(self.n, dtype=bool)  # episodes drawn from an obstacle scene
+        self._any_scene = False  # _scene_rows.any(), kept: the faces ask every step (~1.5 us at N = 1)
         n, r = self.n, self.num_robots
         # the followers' held places d_k (N, 2R - 6), the Plans record's last field
         self._followers = (np.zeros((n, 2 * r - 6)) if self._shape is None
@@ -619,6 +620,7 @@ class FormationCore:
         the planner's state and the obstacle outputs zeroed. A full reset without a scene
         drops the arrays (zero-size: the step does no obstacle work)."""
         self._scene_rows[idx] = scene is not None
+        self._any_scene = bool(self._scene_rows.any())
         world = self._world
         if scene is None and not self._needs_world and (full or world.counts.shape[0] == 0):
             if world.counts.shape[0] != 0:
@@ -842,7 +844,7 @@ class FormationCore:
     def has_obstacles(self) -> bool:
         """True while some formation's episode comes from a scenario with obstacles (then
         constraint infos and obstacle metrics are reported, for every formation)."""
-        return bool(self._scene_rows.any())
+        return self._any_scene
 
     def obstacle_metrics(self, indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The obstacle indexes of the current episodes, (N,) or (len(indices),):
