@@ -221,6 +221,7 @@ def test_num_robots():
 # ------------------------------------------------------------------------- shape families
 FAMILIES = {
     "regular_polygon": lambda R: g.regular_polygon(R, 1.5),
+    "regular_polygon_spread": lambda R: g.regular_polygon(R, 1.5, spread=True),
     "line_abreast": lambda R: g.line_abreast(R, 0.8),
     "wedge": lambda R: g.wedge(R, 0.7, 0.6),
     "column": lambda R: g.column(R, 0.6),
@@ -272,6 +273,25 @@ def test_family_geometry(R):
     np.testing.assert_allclose(P[3:, 0], P[0, 0], atol=1e-12)  # followers on the axis
     np.testing.assert_allclose(np.diff(P[:, 1]), -0.6, atol=1e-12)
     np.testing.assert_allclose(P[1:3, 0], [-0.06, 0.06], atol=1e-12)
+
+
+@pytest.mark.parametrize("R", range(3, 25))
+def test_spread_polygon_is_the_same_polygon_with_a_well_conditioned_triangle(R):
+    near = local_layout(g.regular_polygon(R, 1.5))
+    spread = local_layout(g.regular_polygon(R, 1.5, spread=True))
+    # the same vertices about the polygon's centre, relabelled (each layout is in its own
+    # triangle's frame: the two differ by a shift along the axis)
+    key = lambda P: sorted(map(tuple, np.round(P - P.mean(axis=0), 9)))  # noqa: E731
+    assert key(near) == key(spread)
+    assert abs(spread[0, 0]) < 1e-12 and spread[0, 1] > 0  # R1 ahead on the axis
+    # the triangle's centroid-to-R1 distance: the lever arm of its heading (the neighbours'
+    # shrinks as 2/3 r (1 - cos(2 pi / R)); the spread one stays near r)
+    lever = np.linalg.norm(spread[0] - spread[:3].mean(axis=0))
+    assert lever >= 2 / 3 * 1.5 - 1e-12
+    if R >= 6:
+        assert lever > 0.8 * 1.5 > np.linalg.norm(near[0] - near[:3].mean(axis=0)) * 2
+    if R in (3, 4):
+        np.testing.assert_array_equal(g.regular_polygon(R, 1.5, spread=True), g.regular_polygon(R, 1.5))
 
 
 def test_three_robot_polygon_is_equilateral():

@@ -231,6 +231,19 @@ def test_compensators_for_r_robots():
     env.reset(seed=0)
 
 
+def test_large_formations_on_train_do_not_end_at_once():
+    """With R1's neighbours as the leading triangle (flat at large R), train's start offsets
+    turned the measured triangle's heading, and so every follower's d_k, past the
+    divergence bound: every episode at R = 12 ended at step 1. The default shape's spread
+    triangle keeps them going."""
+    venv = make_vec_env(8, num_robots=12, scenario="train", action_layer="residual")
+    venv.seed(0)
+    venv.reset()
+    for _ in range(10):
+        _, _, done, _ = venv.step(np.zeros((96, 2), np.float32))
+        assert not done.any()
+
+
 def test_r3_explicit_is_the_default_env():
     a = formation_env.parallel_env(scenario="train")
     b = formation_env.parallel_env(scenario="train", num_robots=3)

@@ -217,7 +217,8 @@ class FormationCore:
             scenes, the ``planning`` layer, tabulated trajectories (ConfigError).
         formation_shape: R > 3: the held shape ``[pF, qF, betaF, d_4, ..., d_R]`` (2R - 3,)
             (e.g. :func:`formation_env.geometry.wedge`); None: the regular polygon of 1 m sides
-            (:func:`formation_env.geometry.regular_polygon`). Must be None for R = 3 (the
+            with R2, R3 a third of the way round (:func:`formation_env.geometry.regular_polygon`
+            with ``spread=True``: a well-conditioned leading triangle). Must be None for R = 3 (the
             scenario's shape schedule).
     """
 
@@ -956,7 +957,7 @@ _WORLD_INDEXES = ("min_clearance", "deviation_p", "deviation_s", "region_time", 
 
 def cluster_shape(value: object, num_robots: int) -> np.ndarray | None:
     """The held R-robot shape [pF, qF, betaF, d_4, ..., d_R] (2R - 3,) of ``formation_shape``
-    (None: the regular polygon of 1 m sides), or None for R = 3; ConfigError for a wrong
+    (None: the regular polygon of 1 m sides, spread), or None for R = 3; ConfigError for a wrong
     length, a degenerate triangle or coinciding robots (ClusterPlan's checks)."""
     if num_robots == 3:
         if value is not None:
@@ -965,8 +966,8 @@ def cluster_shape(value: object, num_robots: int) -> np.ndarray | None:
         return None
     from formation_env.planning import ClusterPlan, paper_plan
 
-    if value is None:  # 1 m sides: circumradius 0.5 / sin(pi / R)
-        value = geometry.regular_polygon(num_robots, 0.5 / np.sin(np.pi / num_robots))
+    if value is None:  # 1 m sides (circumradius 0.5 / sin(pi / R)), a well-conditioned triangle
+        value = geometry.regular_polygon(num_robots, 0.5 / np.sin(np.pi / num_robots), spread=True)
     shape = as_finite_array(value, "formation_shape")
     if shape.shape != (2 * num_robots - 3,):
         raise ConfigError(f"formation_shape must be [pF, qF, betaF, d_4 ... d_R] "

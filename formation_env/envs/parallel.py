@@ -60,7 +60,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     ## R robots
     ``num_robots=R`` (R >= 3; agents ``robot_0`` ... ``robot_{R-1}``): robots 1-3 are the
     paper's triangle, robot k >= 4 holds its place d_k in the triangle's frame
-    (``formation_shape``, default the regular polygon of 1 m sides; q has 2R entries). Each
+    (``formation_shape``, default the regular polygon of 1 m sides, R2 and R3 a third of the
+    way round; q has 2R entries). Each
     agent's observation keeps the layout and size above whatever R: entries 0-11 are the
     triangle's (the formation's pose and shape), 12-13 the agent's own position error
     (a follower's: to its place), 18-20 the one-hot of R1-R3, all 0 for a follower. e_S in

@@ -251,7 +251,7 @@ def _length(value: object, name: str) -> float:
     return config_real(value, name, low=0.0, strict=True)
 
 
-def regular_polygon(R: int, radius: float) -> np.ndarray:
+def regular_polygon(R: int, radius: float, *, spread: bool = False) -> np.ndarray:
     """Shape part q[3:] of R robots at the vertices of a regular R-gon.
 
     R1 is the front vertex (on the axis, ``radius`` [m] ahead of the polygon's centre), R2
@@ -260,14 +260,27 @@ def regular_polygon(R: int, radius: float) -> np.ndarray:
     robots 4..R continue counter-clockwise from R2 round to R3's other neighbour.
     R = 3: the equilateral triangle, pF = qF = sqrt(3) radius, betaF = pi / 3.
 
+    ``spread=True``: R2 and R3 are the vertices a third of the way round instead (k =
+    round(R / 3) to the left, R - k to the right; the others counter-clockwise from R1), a
+    near-equilateral leading triangle around the polygon's centre. The neighbours' triangle
+    gets flat as R grows (its centroid 2/3 radius (1 - cos(2 pi / R)) behind R1: 0.17 m at
+    R = 12 with 1 m sides), so a few cm of position noise turn its heading, and with it every
+    follower's d_k, by tens of degrees; the spread one's centroid is near the centre, and
+    its heading is as well defined as the paper's triangle's. Same as the default for R = 3.
+
     Args:
         R: number of robots (>= 3).
         radius: circumradius [m] (> 0).
+        spread: R2, R3 a third of the way round (True) or R1's neighbours (False).
     Returns:
         (2R - 3,) = [pF, qF (m), betaF (rad), d_4, ..., d_R (m)].
     """
     R, radius = _count(R), _length(radius, "radius")
-    k = np.array([0, 1, R - 1] + list(range(2, R - 1)))  # vertex index counter-clockwise from the front
+    if spread:
+        left = max(1, round(R / 3))
+        k = np.array([0, left, R - left] + [j for j in range(1, R) if j not in (left, R - left)])
+    else:
+        k = np.array([0, 1, R - 1] + list(range(2, R - 1)))  # vertex index counter-clockwise from the front
     ang = 2.0 * np.pi * k / R
     return _shape_from_points(radius * np.stack([-np.sin(ang), np.cos(ang)], -1))
 
