@@ -102,10 +102,20 @@ class FormationController:
                                    self.saturation_array, out.reshape(-1, 6))
             return out
         out[..., :6] = self(q[..., :6], q_des[..., :6], q_des_dot[..., :6])
-        k_f = self.kappa[3] if self.follower_kappa is None else self.follower_kappa
-        sat = self.saturation_array[3]
-        out[..., 6:] = q_des_dot[..., 6:] + np.clip(k_f * (q_des[..., 6:] - q[..., 6:]), -sat, sat)
+        gains, sat = self.entry_gains(w // 2)
+        err = q_des[..., 6:] - q[..., 6:]
+        out[..., 6:] = q_des_dot[..., 6:] + np.clip(gains[6:] * err, -sat[6:], sat[6:])
         return out
+
+    def entry_gains(self, num_robots: int) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 6's gain [1/s] and saturation per entry of q (2R,) for R robots: kappa and
+        saturation's six, then for each follower entry d_k the follower gain (kappa[3],
+        pF's, unless ``follower_kappa``) and saturation[3]."""
+        extra = 2 * num_robots - 6
+        k_f = self.kappa[3] if self.follower_kappa is None else self.follower_kappa
+        sat = self.saturation_array
+        return (np.concatenate([self.gain_array, np.full(extra, k_f)]),
+                np.concatenate([sat, np.full(extra, sat[3])]))
 
     @property
     def gain_array(self) -> np.ndarray:

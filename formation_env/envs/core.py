@@ -727,7 +727,7 @@ class FormationCore:
                           _writeable(sim._a), _writeable(sim._limits), ep.seed, ep.episode, ep.theta,
                           ep.payload_at, ep.payload_factor)
         control = k.no_control() if c is None else k.Control(
-            *_entry_gains(c.control, self.num_robots), np.array(c.differentiator.clip, dtype=np.float64),
+            *c.control.entry_gains(self.num_robots), np.array(c.differentiator.clip, dtype=np.float64),
             prev_v_d)
         compensation = k.no_compensation() if comp is None else k.Compensation(*comp)
         self._records = k.StepRecords(config, robots, k.Plans(*plans, self._followers), control, compensation,
@@ -995,16 +995,6 @@ def check_robot_count(scenario: Scenario, num_robots: int) -> None:
     if isinstance(plan, TrajectoryTask) or (isinstance(plan, FormationPlan) and plan.tables is not None):
         raise ConfigError(f"scenario {scenario.name!r} is a tabulated trajectory of the triangle's shape "
                           f"only: num_robots {num_robots} needs an analytic plan")
-
-
-def _entry_gains(controller: Any, num_robots: int) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 6's gain and saturation per entry of q (2R,): the controller's six, then its
-    follower gain (kappa[3] unless set) and saturation[3] for each d_k entry."""
-    gains, sat = controller.gain_array, controller.saturation_array
-    extra = 2 * num_robots - 6
-    k_f = gains[3] if controller.follower_kappa is None else controller.follower_kappa
-    return (np.ascontiguousarray(np.concatenate([gains, np.full(extra, k_f)])),
-            np.ascontiguousarray(np.concatenate([sat, np.full(extra, sat[3])])))
 
 
 def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, walls: int,
