@@ -32,6 +32,7 @@ import csv
 import io
 import os
 import re
+import sys
 from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 
@@ -63,6 +64,7 @@ from formation_env.cli import (
 )
 from formation_env.envs.scenarios import SCENARIOS as ALL_SCENARIOS
 from formation_env.envs.scenarios import get_scenario
+from formation_env.errors import FormationEnvError
 from formation_env.files import atomic_write_text, strict_json
 from formation_env.obstacles.scenes import SUITE as OBSTACLE_SUITE
 from formation_env.online import ONLINE_PLANNERS
@@ -399,6 +401,20 @@ def _adaptation(rows: list[dict], episodes: dict, out: Path) -> Path | None:
     return adaptation_figure(runs, "adaptive", best, title, out / "adaptation_test_robots.png")
 
 
+def _runnable(scenarios: tuple[str, ...], robots: int) -> tuple[tuple[str, ...], list[str]]:
+    """(the scenarios an env of ``robots`` robots runs, the names of the others)."""
+    from formation_env.envs.core import check_robot_count
+
+    keep, skipped = [], []
+    for name in scenarios:
+        try:
+            check_robot_count(get_scenario(name), robots)
+            keep.append(name)
+        except FormationEnvError:
+            skipped.append(name)
+    return tuple(keep), skipped
+
+
 def main_evaluate(argv: list[str] | None = None) -> int:
     p = command_parser("formation-env evaluate", "roll a baseline or any SB3 policy zip over scenarios")
     p.add_argument("policy", help="none | fixed | adaptive | path/to/model.zip (with its .json sidecar, "
@@ -422,6 +438,11 @@ def main_evaluate(argv: list[str] | None = None) -> int:
     if args.policy not in BASELINES and name in BASELINES:  # a zip called adaptive.zip is not the baseline
         name = Path(args.policy).name
     methods = {name: load_method(args.policy, name, _policy_spec(args))}
+    robots = methods[name].env_kwargs.get("num_robots", 3)
+    if robots != 3 and not hasattr(args, "scenario"):  # the defaults that run with R robots
+        scenarios, skipped = _runnable(scenarios, robots)
+        print(f"formation-env evaluate: num_robots {robots}: default scenarios without "
+              f"{', '.join(skipped)} (3-robot only); --scenario picks others", file=sys.stderr)
     rows, episodes = run_benchmark(methods, scenarios, args.seeds, args.seed0,
                                    record=scenarios if args.plot else (), noise_method=args.noise_method)
     _report(rows, methods, args.out, args.json,

@@ -219,10 +219,15 @@ def load_method(spec: str, name: str | None = None, given: PolicySpec | None = N
     required setting missing, the algorithm at odds with the zip's saved data, the zip not
     loadable, or the model's observation or action space not the env's of its layer."""
     given = given or PolicySpec()
-    if spec in BASELINES:
-        if given.given():
-            raise UsageError(f"{', '.join(map(flag, given.given()))}: for a policy zip; {spec} is a baseline")
-        return Method(spec, {"action_layer": "residual", "residual_base": spec}, source={"baseline": spec})
+    if spec in BASELINES:  # the robot count is the env's; every other setting is the policy's
+        others = [k for k in given.given() if k != "num_robots"]
+        if others:
+            raise UsageError(f"{', '.join(map(flag, others))}: for a policy zip; {spec} is a baseline")
+        kwargs = {"action_layer": "residual", "residual_base": spec}
+        if given.num_robots and given.num_robots != 3:
+            kwargs["num_robots"] = given.num_robots
+        return Method(spec, kwargs, source={"baseline": spec, **({"num_robots": kwargs["num_robots"]}
+                                                               if "num_robots" in kwargs else {})})
     path = Path(spec)
     if is_exported(path):
         return _load_exported(path, name, given)

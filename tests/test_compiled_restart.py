@@ -24,8 +24,8 @@ def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, step
     used = [0]
     own = core._restart_compiled
 
-    def counted(idx: np.ndarray) -> bool:
-        done = compiled and own(idx)
+    def counted(idx: np.ndarray, full: bool = False) -> bool:
+        done = compiled and own(idx, full)
         used[0] += done
         return done
 
@@ -91,13 +91,19 @@ def test_seeded_resets_and_scenario_options_take_the_numpy_path() -> None:
     core.reset(seed=0)
     used = []
     own = core._restart_compiled
-    core._restart_compiled = lambda idx: used.append(idx) or own(idx)
+    def counted(idx, full=False):
+        done = own(idx, full)
+        used.append((full, done))
+        return done
+
+    core._restart_compiled = counted
     core.reset(indices=[1], seed=5)
     core.reset(indices=[2], options={"scenario": "train"})
     core.reset(seed=1)
     assert used == []
     core.reset(indices=[3])
-    assert len(used) == 1
+    core.reset()  # a full seedless reset (the N = 1 faces' auto-reset) is compiled too
+    assert used == [(False, True), (True, True)]
 
 
 def test_it_zeroes_every_running_index() -> None:

@@ -1,4 +1,4 @@
-"""``num_robots`` R on every face (issue 15): the official checkers at R = 4 and 7, the
+"""``num_robots`` R on every face (issue 15): the official checkers at R = 4, 5 and 7, the
 compiled step's R-robot numbers against the numpy reference of the scheme (geometry.cluster,
 control.law with the explicit J_n^-1 matrix, reproduce.simulate), and the errors for what
 R > 3 does not support. R = 3 itself is the suites of test_envs.py and the fingerprint of
@@ -25,20 +25,35 @@ from formation_env.envs.scenarios import Scenario
 
 warnings.filterwarnings("ignore", message="ignoring unknown reset option")
 
-LAYERS = ("velocity", "compensation", "residual", "control")
+LAYERS = ("velocity", "compensation", "residual", "control", "planning")
 
 
 @pytest.mark.parametrize("layer", LAYERS)
-@pytest.mark.parametrize(("robots", "scenario"), [(4, "paper"), (4, "train"), (7, "train")])
+@pytest.mark.parametrize(("robots", "scenario"), [(4, "paper"), (4, "train"), (7, "train"),
+                                                  (4, "train_obstacles"), (7, "corridor")])
 def test_checkers_pass_for_r_robots(layer, robots, scenario):
     check_every_face({"action_layer": layer, "scenario": scenario, "num_robots": robots}, parallel_cycles=60,
                      aec_cycles=15)
 
 
-def test_max_cycles_and_render_for_r_robots():
-    five = types.SimpleNamespace(parallel_env=lambda **kw: formation_env.parallel_env(num_robots=5, **kw),
-                                 env=lambda **kw: formation_env.env(num_robots=5, **kw))
-    max_cycles_test(five)
+def test_reactive_planner_and_shape_schedule_checkers_pass_for_r_robots():
+    polygon = geometry.regular_polygon(5, 0.5 / np.sin(np.pi / 5), spread=True)
+    schedule = {"times": [3.0], "shapes": [polygon, geometry.wedge(5, 1.0, 0.5)], "transition": 2.0}
+    check_every_face({"action_layer": "residual", "scenario": "gap", "online_planner": "reactive",
+                      "num_robots": 5, "formation_shape": schedule}, parallel_cycles=60, aec_cycles=15)
+    check_every_face({"action_layer": "planning", "scenario": "train", "num_robots": 5,
+                      "formation_shape": schedule}, parallel_cycles=60, aec_cycles=15)
+
+
+@pytest.mark.parametrize(("robots", "layer"), [(4, "velocity"), (5, "residual"), (7, "planning")])
+def test_max_cycles_for_r_robots(robots, layer):
+    module = types.SimpleNamespace(
+        parallel_env=lambda **kw: formation_env.parallel_env(num_robots=robots, action_layer=layer, **kw),
+        env=lambda **kw: formation_env.env(num_robots=robots, action_layer=layer, **kw))
+    max_cycles_test(module)
+
+
+def test_render_for_r_robots():
     render_test(lambda render_mode: formation_env.env(render_mode=render_mode, num_robots=5))
     env = gym.make("formation_env/Formation-v0", render_mode="rgb_array", num_robots=6, scenario="train")
     env.reset(seed=0)
@@ -126,6 +141,47 @@ def test_r_robots_reproduce_the_numpy_closed_loop():
         assert infos["robot_0"]["episode_metrics"][key] == pytest.approx(expected[key], rel=1e-8), key
 
 
+@pytest.mark.parametrize(("side", "transition"), [(0.7, 0.0), (1.0, 10.0)])
+def test_an_r_robot_shape_schedule_reproduces_the_numpy_closed_loop(side, transition):
+    """formation_shape as a schedule (the paper's change for 5 robots: polygon, wedge from
+    14 s to 46 s, polygon; steps or 10 s smoothsteps) through the env equals
+    baselines.reproduce's numpy loop on ClusterPlan.scheduled (the followers' d_k blended
+    with the triangle's shape), and the references follow the schedule. (Steps with 1 m
+    sides make two robots collide after the first switch: the env ends that episode.)"""
+    from formation_env.planning import ClusterPlan, paper_plan
+    from formation_env.planning.shapes import PAPER_SWITCH_TIMES
+
+    polygon = geometry.regular_polygon(5, side / (2 * np.sin(np.pi / 5)))
+    shapes = [polygon, geometry.wedge(5, side, np.pi / 12), polygon]
+    expected = simulate("adaptive", PaperSettings(),
+                        ClusterPlan.scheduled(paper_plan(1), PAPER_SWITCH_TIMES, shapes, transition))
+    schedule = {"times": list(PAPER_SWITCH_TIMES), "shapes": shapes, "transition": transition}
+    env = formation_env.parallel_env(num_robots=5, formation_shape=schedule, action_layer="residual")
+    env.reset(seed=0)
+    q_des = []
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.zeros(2) for a in env.agents})
+        q_des.append(env.core.signals["q_des"][0].copy())
+    got = infos["robot_0"]["episode_metrics"]
+    for key in ("IAE_P", "IAE_S", "ITAE_P", "ITAE_S"):
+        assert got[key] == pytest.approx(expected.metrics[key], rel=1e-8), key
+    q_des = np.array(q_des)  # the references at t = k Ts, k = 1..: the wedge in the middle
+    np.testing.assert_allclose(q_des[300, 3:], shapes[1], atol=1e-12)
+    np.testing.assert_allclose(q_des[-1, 3:], shapes[2], atol=1e-12)
+    np.testing.assert_allclose(q_des, np.array(expected.q_des)[1:len(q_des) + 1], atol=1e-9)
+
+
+def test_bad_shape_schedules_are_clear_errors():
+    polygon = geometry.regular_polygon(4, 1.0)
+    for bad, match in (({"times": [1.0], "shapes": [polygon]}, "must be 2 rows"),
+                       ({"times": [2.0, 1.0], "shapes": [polygon] * 3}, "must be sorted"),
+                       ({"shapes": [polygon], "speed": 1}, "takes the keys times, shapes, transition"),
+                       ({"times": [1.0], "shapes": [polygon, _beside(polygon, 0, 0.0)]}, "coincide"),
+                       ({"times": [1.0], "shapes": [polygon, polygon], "transition": -1}, "transition")):
+        with pytest.raises(ConfigError, match=match):
+            formation_env.parallel_env(num_robots=4, formation_shape=bad)
+
+
 def test_vec_env_slots_and_batch_independence_for_r_robots():
     venv = make_vec_env(3, num_robots=5, scenario="train", action_layer="residual")
     assert venv.num_envs == 15
@@ -166,10 +222,8 @@ def test_what_r_robots_do_not_support_is_a_clear_error():
         formation_env.parallel_env(num_robots=2)
     with pytest.raises(ConfigError, match="num_robots"):
         formation_env.parallel_env(num_robots=True)
-    with pytest.raises(ConfigError, match="planning"):
-        formation_env.parallel_env(num_robots=4, action_layer="planning")
-    with pytest.raises(ConfigError, match="obstacles"):
-        formation_env.parallel_env(num_robots=4, scenario="corridor")
+    with pytest.raises(ConfigError, match="'scheduled' is the scenes' timed shape change"):
+        formation_env.parallel_env(num_robots=4, scenario="corridor", online_planner="scheduled")
     with pytest.raises(ConfigError, match="7 values"):
         formation_env.parallel_env(num_robots=5, formation_shape=geometry.regular_polygon(4, 1.0))
     with pytest.raises(ConfigError, match="num_robots > 3"):
@@ -185,8 +239,8 @@ def test_what_r_robots_do_not_support_is_a_clear_error():
     env.reset(seed=0)
     with pytest.raises(InputError, match="exactly the keys"):
         env.step({"robot_0": np.zeros(2)})
-    with pytest.raises(ConfigError, match="obstacles"):
-        env.core.set_scenario("corridor")
+    with pytest.raises(ConfigError, match="give 1 name or 4"):
+        env.core.set_scenario("test_robots")
     assert env.core.scenario.name == "paper"
     # a tabulated trajectory gives the triangle only: refused at the reset, nothing changed
     def line(t):
@@ -268,7 +322,7 @@ def test_step_records_refuse_arrays_of_another_robot_count():
     with pytest.raises(ValueError, match="Control.prev_v_d .* 1 formations of 4 robots"):
         k.StepRecords(rec.config, rec.robots, rec.plans, control, rec.compensation, rec.signals, rec.outputs,
                       rec.world)
-    plans = rec.plans._replace(followers=np.zeros((1, 4)))
+    plans = rec.plans._replace(followers=np.zeros((1, 1, 4)))
     with pytest.raises(ValueError, match="Plans.followers"):
         k.StepRecords(rec.config, rec.robots, plans, rec.control, rec.compensation, rec.signals, rec.outputs,
                       rec.world)
@@ -295,6 +349,13 @@ def test_an_r_robot_policy_trains_records_its_count_and_evaluates_on_it(tmp_path
     assert np.isfinite(out["IAE_P"]).all()
     with pytest.raises(UsageError, match="--num-robots 4 contradicts sidecar"):
         load_method(str(best), given=PolicySpec(num_robots=4))
+    # the baselines run at the robot count asked (evaluate adaptive --num-robots 6), only that
+    six = load_method("adaptive", given=PolicySpec(num_robots=6))
+    assert six.env_kwargs["num_robots"] == 6 and "num_robots" not in load_method("adaptive").env_kwargs
+    assert rollout(six, "paper", num_seeds=1)["IAE_S"] != rollout(load_method("adaptive"), "paper",
+                                                                   num_seeds=1)["IAE_S"]
+    with pytest.raises(UsageError, match="--layer: for a policy zip; adaptive is a baseline"):
+        load_method("adaptive", given=PolicySpec(num_robots=6, layer="residual"))
     with pytest.raises(UsageError, match="different robot counts"):
         run_benchmark({"adaptive": "adaptive", "r6": method}, scenarios=["paper"], num_seeds=1)
     bad = dict(meta, config=dict(meta["config"], num_robots=2))

@@ -153,6 +153,7 @@ class RenderMixin:
         except FormationEnvError as exc:  # e.g. a custom path that stops: draw without it
             warnings.warn(f"render: no desired path drawn ({exc})", RuntimeWarning, stacklevel=3)
             return None, None
-        if core.num_robots > 3:  # the followers' held places
-            q_des = np.concatenate([q_des, np.repeat(core._followers[:1], m, axis=0)], axis=1)
+        if core.num_robots > 3:  # the followers' places on the same grid
+            d, _ = core._followers_at(np.arange(m) * core.dt, np.zeros(m, dtype=np.intp))
+            q_des = np.concatenate([q_des, d], axis=1)
         return q_des[:, :2], geometry.inverse_n(q_des, check=False).reshape(-1, 2)

@@ -45,8 +45,7 @@ from formation_env.envs.constants import (
 )
 from formation_env.envs.scenarios import Scenario, TrajectoryTask, get_scenario
 from formation_env.errors import ConfigError, InputError, ResetNeeded
-from formation_env.obstacles.constants import COLUMN_SHAPE
-from formation_env.online import ONLINE_PLANNERS, ReactivePlanner
+from formation_env.online import ONLINE_PLANNERS, ReactivePlanner, column_shape
 from formation_env.online.constants import AGENT, NO_PLANNER, STATE_SIZE
 from formation_env.planning import FormationPlan, PlanTable, ShapeSchedule
 from formation_env.robot.params import RobotParams, preset_theta
@@ -156,6 +155,20 @@ def coerce_kappa(value: float | Sequence[float], dt: float) -> tuple[float, ...]
     return out
 
 
+_KERNELS: Any = None
+
+
+def _kernels() -> Any:
+    """:mod:`formation_env.envs.kernels`, imported at the first step (numba: not at ``import
+    formation_env``); a global read afterwards, where a function-level import costs ~0.5 us of
+    each ~15 us step at N = 1."""
+    global _KERNELS
+    if _KERNELS is None:
+        from formation_env.envs import kernels
+
+        _KERNELS = kernels
+    return _KERNELS
+
 
 class FormationCore:
     """N formations of three robots as an RL task (see the module docstring).
@@ -212,14 +225,22 @@ class FormationCore:
             R > 3 robots 1-3 are the paper's leading triangle (eqs. 3-5) and robot k >= 4
             holds its place d_k in the triangle's frame (:mod:`formation_env.geometry.cluster`);
             q has 2R entries, e_S includes the d_k errors. The scenario gives the path; the
-            shape is ``formation_shape``, held all episode (the paper's step shape changes
-            break formations of R >= 4: README, "n robots"). Not for R > 3: obstacle
-            scenes, the ``planning`` layer, tabulated trajectories (ConfigError).
+            shape is ``formation_shape``, held or scheduled (the scenario's own shape
+            schedule is the triangle's; the paper's steps break formations of R >= 4 with 1 m
+            sides: README, "n robots"). Obstacle scenes run with the
+            scene's path and that shape; the on-line planners (``reactive``, the ``planning``
+            layer) blend it, followers included, towards the R-robot column
+            (:func:`formation_env.online.column_shape`). Not for R > 3: tabulated
+            trajectories, ``online_planner="scheduled"`` (the triangle's timetable; ConfigError).
         formation_shape: R > 3: the held shape ``[pF, qF, betaF, d_4, ..., d_R]`` (2R - 3,)
-            (e.g. :func:`formation_env.geometry.wedge`); None: the regular polygon of 1 m sides
-            with R2, R3 a third of the way round (:func:`formation_env.geometry.regular_polygon`
-            with ``spread=True``: a well-conditioned leading triangle). Must be None for R = 3 (the
-            scenario's shape schedule).
+            (e.g. :func:`formation_env.geometry.wedge`), or a schedule of them ``{"times": (M,)
+            [s] after each episode's start, "shapes": (M + 1, 2R - 3), "transition": T [s]}``
+            (steps for T = 0, the paper's, else smoothsteps of T; the followers' d_k blend with
+            the triangle's shape: :class:`formation_env.planning.ClusterPlan`'s rule); None: the
+            regular polygon of 1 m sides with R2, R3 a third of the way round
+            (:func:`formation_env.geometry.regular_polygon` with ``spread=True``: a
+            well-conditioned leading triangle), held. Must be None for R = 3 (the scenario's
+            shape schedule).
     """
 
     def __init__(
@@ -275,10 +296,12 @@ class FormationCore:
         self.robot = coerce_robot(robot, num_robots)
         #: R, the robots per formation
         self.num_robots = self.robot.num_robots
-        self._shape = cluster_shape(formation_shape, self.num_robots)  # None: R = 3
-        if self.num_robots > 3 and self.layer.code == PLANNING:
-            raise ConfigError(f"action_layer 'planning' moves the leading triangle's references only: it "
-                              f"needs num_robots 3, got {self.num_robots}")
+        self._shapes = cluster_shape(formation_shape, self.num_robots)  # None: R = 3
+        self._shape = None if self._shapes is None else self._shapes.initial  # the episodes' start
+        if self.num_robots > 3 and self.online.uses_schedule:
+            raise ConfigError(f"online_planner {online_planner!r} is the scenes' timed shape change of the "
+                              f"triangle; num_robots {self.num_robots} holds its own shape: use 'none', "
+                              f"'reactive' or action_layer 'planning'")
         check_robot_count(self._scenario, self.num_robots)
         lim = self.robot.limits
         if not self.layer.has_base and not np.isfinite(self.robot.ref_max).all():
@@ -323,7 +346,9 @@ class FormationCore:
         self._history_index = observation.history_index(action_layer)
         self.obs_dim = self.frame_dim + self.obs_history * self._history_index.size  # entries per robot
         self._plans: PlanTable | None = None
-        from formation_env.envs import kernels as k  # numba: not at import formation_env
+        # (scenario, formations, plan, start poses) of the last reset with a fixed plan
+        self._fixed_start: tuple[Scenario, int, FormationPlan, np.ndarray] | None = None
+        k = _kernels()  # numba: not at import formation_env
 
         # the obstacles and the on-line planner's state (World): zero-size until a scenario
         # with an obstacle scene is reset, then (N, C, 3) circles and (N, S, 4) walls, grown
@@ -332,9 +357,14 @@ class FormationCore:
         self._scene_rows = np.zeros(self.n, dtype=bool)  # episodes drawn from an obstacle scene
         self._any_scene = False  # _scene_rows.any(), kept: the faces ask every step (~1.5 us at N = 1)
         n, r = self.n, self.num_robots
-        # the followers' held places d_k (N, 2R - 6), the Plans record's last field
-        self._followers = (np.zeros((n, 2 * r - 6)) if self._shape is None
-                           else np.tile(self._shape[3:], (n, 1)))
+        # the followers' places d_k (N, M + 1, 2R - 6) at each of formation_shape's shapes, the
+        # Plans record's last field, scheduled with the triangle's shape (its times and transition
+        # also here: the followers' numpy evaluation); R = 3: (N, 1, 0)
+        shapes = self._shapes
+        self._followers = (np.zeros((n, 1, 0)) if shapes is None
+                           else np.tile(shapes.shapes[None, :, 3:], (n, 1, 1)))
+        self._follower_times = np.zeros((n, 0)) if shapes is None else np.tile(shapes.times, (n, 1))
+        self._follower_transition = np.full(n, 0.0 if shapes is None else shapes.transition)
         # the records the step kernel reads and writes (formation_env.envs.kernels): the
         # signals and outputs are written in place, the observation is a new array each step
         self._signals = k.Signals(np.zeros((n, r, 3)), np.zeros((n, r, 2)),
@@ -380,8 +410,7 @@ class FormationCore:
 
     def _step_config(self) -> Any:
         """The kernel's StepConfig record from the configuration."""
-        from formation_env.envs import kernels as k
-
+        k = _kernels()
         w = self.reward_weights
         r = self.sim.randomization  # the kernel draws the sensor noise itself
         noise = NOISE_METHODS.index(self.sim.noise_method) + 1 if r.has_noise else k.NO_NOISE
@@ -439,12 +468,26 @@ class FormationCore:
         return MultiLayerController.for_robot(self._plan_at, self.kappa, base, self.robot, self.dt)
 
     def _plan_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """q_des, q_des_dot (N, 2R) at t (N,) [s]: the plan, then (R > 3) the followers' held d_k."""
+        """q_des, q_des_dot (N, 2R) at t (N,) [s]: the plan, then (R > 3) the followers' d_k."""
         q, rate = self._plan(t)
         if self.num_robots == 3:
             return q, rate
-        f = self._followers
-        return np.concatenate([q, f], axis=1), np.concatenate([rate, np.zeros_like(f)], axis=1)
+        d, d_rate = self._followers_at(np.broadcast_to(np.asarray(t, dtype=np.float64), (self.n,)))
+        return np.concatenate([q, d], axis=1), np.concatenate([rate, d_rate], axis=1)
+
+    def _followers_at(self, t: np.ndarray, rows: np.ndarray | slice = slice(None)
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """The followers' d_k and rates (m, 2R - 6) [m, m/s] of formations ``rows`` at times t
+        (m,) [s] (formation_shape's schedule; the step kernel's blend, compiled once)."""
+        from formation_env.planning.kernels import blend_batch
+
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        f = self._followers.shape[2]
+        d, rate = np.empty((t.shape[0], f)), np.empty((t.shape[0], f))
+        times, values, transition = (np.ascontiguousarray(a[rows]) for a in (
+            self._follower_times, self._followers, self._follower_transition))
+        blend_batch(times, values, transition, t, d, rate)
+        return d, rate
 
     @property
     def _plan(self) -> FormationPlan | None:
@@ -509,7 +552,8 @@ class FormationCore:
         # seed, each formation its own next episode. The plan is drawn from the same keys.
         scen = scenario or self._scenario
         scene = None
-        if indices is None or seed is not None or scenario is not None or not self._restart_compiled(idx):
+        if first or seed is not None or scenario is not None \
+                or not self._restart_compiled(idx, full=indices is None):
             scene = self._start_episodes(idx, keys, episodes, scen, scenario, seed is None and not first,
                                          indices is None)
             self._signals.prev_action[idx] = 0.0
@@ -520,8 +564,8 @@ class FormationCore:
             self._signals.v_d_dot[idx] = 0.0
             self._signals.v_ref_base[idx] = 0.0
         self._reset_world(idx, scene, indices is None)
-        if self._controller is not None:
-            self._controller.reset(self.n, None if indices is None else idx)
+        if self._controller is not None:  # (after the first reset, in place: the records stay valid)
+            self._controller.reset(self.n, None if first else idx)
         self._sync_records()
         if indices is None:
             active = self._everyone
@@ -549,43 +593,54 @@ class FormationCore:
         if switch_to is not None:  # (the core's own scenario was checked when it was set)
             check_robot_count(switch_to, self.num_robots)
         scene = scen.make_scene(keys, episodes, dt=self.dt)  # None: no obstacles
-        if scene is None:
+        fixed = self._fixed_start
+        if scene is None and fixed is not None and fixed[0] is scen and fixed[1] == idx.size:
+            new_plan, pose0 = fixed[2:]  # a fixed plan: its last episodes' start again
+        elif scene is None:
             new_plan = scen.make_plan(keys, episodes, dt=self.dt)  # on our grid
         else:
             new_plan = scene.plan  # the scene's off-line plan, or with its timed shape change:
             if self.online.uses_schedule:
                 new_plan = FormationPlan(new_plan.path, scene.schedule, new_plan.family)
-        if self._shape is not None:  # R > 3: the scenario's path, the held R-robot shape
+        if self._shape is not None and (fixed is None or new_plan is not fixed[2]):
+            # R > 3: the scenario's path, the held R-robot shape
             if new_plan.tables is not None:
                 raise ConfigError(f"a tabulated trajectory (scenario {scen.name!r}) gives the triangle's "
                                   f"shape only: num_robots {self.num_robots} needs an analytic plan")
-            new_plan = FormationPlan(new_plan.path, ShapeSchedule.constant(self._shape[:3], idx.size),
-                                     new_plan.family)
+            sh = self._shapes
+            new_plan = FormationPlan(new_plan.path, ShapeSchedule.tile(sh.times, sh.shapes[:, :3], idx.size,
+                                                                        sh.transition), new_plan.family)
         if switch_to is not None:  # after every check that may raise: a rejected reset changes nothing
             self.set_scenario(switch_to)
-        if full:
+        if full and (self._plans is None or not self._plans.fits(new_plan)):
             self._plans = PlanTable(new_plan)
-        else:
+        else:  # (a full reset of the same layout in place: the step's records stay valid)
             self._plans.write(idx, new_plan)
-        q0, _ = new_plan(0.0)
-        r = self.num_robots
-        if r > 3:
-            q0 = np.concatenate([q0, self._followers[idx]], axis=1)
-        x0 = geometry.inverse_n(q0, check=False).reshape(-1, r, 2)  # shapes checked by the plan
-        heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, r))  # along the path
-        pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
+        if fixed is None or new_plan is not fixed[2]:
+            q0, _ = new_plan(0.0)
+            r = self.num_robots
+            if r > 3:
+                q0 = np.concatenate([q0, self._followers_at(np.zeros(idx.size), idx)[0]], axis=1)
+            x0 = geometry.inverse_n(q0, check=False).reshape(-1, r, 2)  # shapes checked by the plan
+            heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, r))  # along the path
+            pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
+            if scene is None and not scen.is_random_plan and isinstance(scen.plan, (str, FormationPlan)):
+                # a fixed plan (make_plan: the same immutable FormationPlan per formation, every
+                # episode) starts every episode alike: ~60 us of an N = 1 reset saved after the first
+                self._fixed_start = (scen, idx.size, new_plan, pose0)
         if next_episode:
             self.sim.reset(pose0, indices=idx)
         else:
             self.sim.reset(pose0, seed=keys, indices=idx)
         return scene
 
-    def _restart_compiled(self, idx: np.ndarray) -> bool:
+    def _restart_compiled(self, idx: np.ndarray, full: bool = False) -> bool:
         """:meth:`_start_episodes` (next episodes), the last actions and running indexes of a
-        partial reset in one compiled call (:func:`formation_env.envs.kernels.restart_random`:
-        the same numbers) where it applies: a random-plan scenario without obstacles whose
-        plans fit the plan table as drawn (certified keywords, no trajectory table). Returns
-        False, with nothing changed, where it does not."""
+        reset in one compiled call (:func:`formation_env.envs.kernels.restart_random`: the
+        same numbers) where it applies: a random-plan scenario without obstacles whose plans
+        fit the plan table as drawn (certified keywords, no trajectory table; for a ``full``
+        reset, exactly: the numpy path would make the table anew, unpadded). Returns False,
+        with nothing changed, where it does not."""
         scen, plans = self._scenario, self._plans
         if scen.scene is not None or not scen.is_random_plan or plans.table_slots or idx.size == 0 \
                 or self.sim.num_robots != 3:  # (the kernel places the paper's triangle)
@@ -595,8 +650,9 @@ class FormationCore:
         if not (spec.path_certified and spec.shape_certified) or spec.num_terms > terms \
                 or spec.num_switches > switches:
             return False
-        from formation_env.envs import kernels as k
-
+        if full and (spec.num_terms != terms or spec.num_switches != switches):
+            return False
+        k = _kernels()
         sim = self.sim
         ep, rand = sim._ep, sim.randomization
         if rand.robot_sets:  # the robots of the next episodes (drawn from their counters)
@@ -635,7 +691,7 @@ class FormationCore:
                 or walls > world.segments.shape[1]:
             old = world
             world = world_record(self.reactive_planner, self._planner_code, n, circles, walls,
-                                 self.num_robots)
+                                 self.num_robots, self._shape)
             if old.counts.shape[0] != 0 and not full:  # keep the other formations' rows
                 world.circles[:, :old.circles.shape[1]] = old.circles
                 world.segments[:, :old.segments.shape[1]] = old.segments
@@ -649,7 +705,9 @@ class FormationCore:
                 world.circles[i, :obs.circles.shape[0]] = obs.circles
                 world.segments[i, :obs.segments.shape[0]] = obs.segments
                 world.counts[i] = (obs.circles.shape[0], obs.segments.shape[0])
-            world.base_shape[idx] = scene.plan.shape.shapes[:, 0]
+            # the off-line shape deviation_S is measured from (R > 3: the step compares with the
+            # plan's shape at each time; this only marks the rows that have one)
+            world.base_shape[idx] = scene.plan.shape.shapes[:, 0] if self._shapes is None else self._shape[:3]
         world.state[idx] = 0.0
         world.clearance[idx] = np.inf
         world.hit[idx] = False
@@ -679,7 +737,7 @@ class FormationCore:
             raise ResetNeeded("step() before reset(); call reset() first")
         arr = action_array(action, (self.n, self.num_robots, 2), "action", "(formations, robots, [u, w])")
         # checked here, before the payload events and the kernel change anything
-        if not np.isfinite(arr).all():
+        if not _kernels().all_finite(arr.reshape(-1)):
             raise InputError("action contains NaN or inf")
         # (the kernel applies the payload events due, before it integrates)
         # a fresh observation array each step (cheaper than filling one buffer and copying
@@ -706,8 +764,7 @@ class FormationCore:
         """Rebuild the kernel's records if one of their arrays was replaced since (a full
         reset replaces the plan table, the v_d history and theta^; a partial one may grow
         the plan table); a check by identity, ~5 us, otherwise (a rebuild: ~0.2 ms)."""
-        from formation_env.envs import kernels as k
-
+        k = _kernels()
         c = self._controller
         sim, ep = self.sim, self.sim._ep
         # every array a record holds, by identity: a replaced one (not only those we know
@@ -730,13 +787,15 @@ class FormationCore:
             *c.control.entry_gains(self.num_robots), np.array(c.differentiator.clip, dtype=np.float64),
             prev_v_d)
         compensation = k.no_compensation() if comp is None else k.Compensation(*comp)
+        if self._shapes is not None and self._followers.shape[1] != plans[3].shape[1] + 1:  # (never)
+            raise RuntimeError(f"the plan table has {plans[3].shape[1]} shape switches, formation_shape "
+                               f"{self._shapes.num_switches}: the followers' schedule would be misread")
         self._records = k.StepRecords(config, robots, k.Plans(*plans, self._followers), control, compensation,
                                       self._signals, self._outputs, world)
         self._sources = sources
 
     def _run_kernel(self, stepping: bool, active: np.ndarray, action: np.ndarray) -> None:
-        from formation_env.envs import kernels as k
-
+        k = _kernels()
         if self._records is None:  # a setting changed since the last reset
             self._sync_records()
         args = (stepping, active, action, self._frame, self._records)
@@ -865,7 +924,7 @@ class FormationCore:
 
     def constraints(self) -> tuple[np.ndarray, np.ndarray] | None:
         """safe-control-gym's per-step constraint information, or None without obstacles:
-        (values (N, 3): each robot's radius minus its distance to the nearest obstacle [m],
+        (values (N, R): each robot's radius minus its distance to the nearest obstacle [m],
         <= 0 satisfied, -inf for a formation without obstacles; violation (N,) bool: some
         value > 0). New arrays each call."""
         if not self.has_obstacles:
@@ -955,10 +1014,33 @@ _WORLD_INDEXES = ("min_clearance", "deviation_p", "deviation_s", "region_time", 
                   "iae_s_region")
 
 
-def cluster_shape(value: object, num_robots: int) -> np.ndarray | None:
-    """The held R-robot shape [pF, qF, betaF, d_4, ..., d_R] (2R - 3,) of ``formation_shape``
-    (None: the regular polygon of 1 m sides, spread), or None for R = 3; ConfigError for a wrong
-    length, a degenerate triangle or coinciding robots (ClusterPlan's checks)."""
+@dataclass(frozen=True)
+class ClusterShapes:
+    """The R-robot shapes an env of R > 3 robots holds or switches (``formation_shape``):
+    shapes (M + 1, 2R - 3) = [pF, qF, betaF, d_4, ..., d_R] switched at times (M,) [s] after
+    each episode's start, steps (transition 0, the paper's) or smoothsteps of transition [s]
+    (ShapeSchedule's rules; the followers' d_k blend with the triangle's shape). Read-only."""
+
+    times: np.ndarray
+    shapes: np.ndarray
+    transition: float
+
+    @property
+    def initial(self) -> np.ndarray:
+        """(2R - 3,) the shape each episode starts in."""
+        return self.shapes[0]
+
+    @property
+    def num_switches(self) -> int:
+        return self.times.shape[0]
+
+
+def cluster_shape(value: object, num_robots: int) -> ClusterShapes | None:
+    """The R-robot shapes of ``formation_shape``: None (the regular polygon of 1 m sides,
+    spread, held), one shape [pF, qF, betaF, d_4, ..., d_R] (2R - 3,) held, or a schedule
+    {"times": (M,) [s], "shapes": (M + 1, 2R - 3), "transition": [s] (default 0)}; None for
+    R = 3. ConfigError for a wrong length, a degenerate triangle, coinciding robots at a
+    held shape (ClusterPlan's checks), unsorted times or an unknown key."""
     if num_robots == 3:
         if value is not None:
             raise ConfigError("formation_shape is for num_robots > 3 (the paper's triangle follows the "
@@ -966,31 +1048,50 @@ def cluster_shape(value: object, num_robots: int) -> np.ndarray | None:
         return None
     from formation_env.planning import ClusterPlan, paper_plan
 
+    width = 2 * num_robots - 3
+    times, transition = np.zeros(0), 0.0
     if value is None:  # 1 m sides (circumradius 0.5 / sin(pi / R)), a well-conditioned triangle
         value = geometry.regular_polygon(num_robots, 0.5 / np.sin(np.pi / num_robots), spread=True)
-    shape = as_finite_array(value, "formation_shape")
-    if shape.shape != (2 * num_robots - 3,):
-        raise ConfigError(f"formation_shape must be [pF, qF, betaF, d_4 ... d_R] "
-                          f"({2 * num_robots - 3} values for {num_robots} robots), got shape {shape.shape}")
-    if not (shape[0] > 0 and shape[1] > 0 and 0 < shape[2] < np.pi):
-        raise ConfigError(f"formation_shape: the leading triangle needs pF, qF > 0 and 0 < betaF < pi, "
-                          f"got {shape[:3].tolist()}")
-    ClusterPlan.constant(paper_plan(1), shape)  # the robots' spacing (a ConfigError naming two)
-    shape = shape.copy()
-    shape.setflags(write=False)
-    return shape
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - {"times", "shapes", "transition"})
+        if unknown or "shapes" not in value:
+            raise ConfigError(f"formation_shape as a schedule takes the keys times, shapes, transition "
+                              f"(shapes required), got {sorted(value)}")
+        times = as_finite_array(value.get("times", []), "formation_shape times").reshape(-1)
+        transition = config_real(value.get("transition", 0.0), "formation_shape transition", low=0.0)
+        shapes = as_finite_array(value["shapes"], "formation_shape shapes")
+        if shapes.ndim != 2 or shapes.shape != (times.shape[0] + 1, width):
+            raise ConfigError(f"formation_shape shapes must be {times.shape[0] + 1} rows (one more than the "
+                              f"times) of [pF, qF, betaF, d_4 ... d_R] ({width} values for {num_robots} "
+                              f"robots), got shape {shapes.shape}")
+        if np.any(np.diff(times) < 0):
+            raise ConfigError(f"formation_shape times must be sorted, got {times.tolist()}")
+    else:
+        shapes = as_finite_array(value, "formation_shape")
+        if shapes.shape != (width,):
+            raise ConfigError(f"formation_shape must be [pF, qF, betaF, d_4 ... d_R] "
+                              f"({width} values for {num_robots} robots), got shape {shapes.shape}")
+        shapes = shapes[None]
+    for row in shapes:
+        if not (row[0] > 0 and row[1] > 0 and 0 < row[2] < np.pi):
+            raise ConfigError(f"formation_shape: the leading triangle needs pF, qF > 0 and 0 < betaF < pi, "
+                              f"got {row[:3].tolist()}")
+    # the robots' spacing at every held shape (a ConfigError naming two), the schedule's rules
+    ClusterPlan.scheduled(paper_plan(1), times, shapes, transition)
+    times, shapes = times.copy(), shapes.copy()
+    for a in (times, shapes):
+        a.setflags(write=False)
+    return ClusterShapes(times, shapes, transition)
 
 
 def check_robot_count(scenario: Scenario, num_robots: int) -> None:
     """ConfigError if ``scenario`` cannot be run with R robots: robot sets of another count
-    (any R), and for R > 3 obstacle scenes and tabulated trajectories (a reset would refuse
-    them; a scenario set now must not fail at every later auto-reset)."""
+    (any R), and for R > 3 tabulated trajectories (a reset would refuse them; a scenario set
+    now must not fail at every later auto-reset). Obstacle scenes run at any R: the scene's
+    path with the R-robot shape the env holds."""
     scenario.randomization.robot_table(num_robots)  # robot sets name 1 or R robots each
     if num_robots == 3:
         return
-    if scenario.scene is not None:
-        raise ConfigError(f"scenario {scenario.name!r} has obstacles: its scenes, the on-line planner "
-                          f"and the obstacle metrics are for num_robots 3, got {num_robots}")
     plan = scenario.plan
     if isinstance(plan, TrajectoryTask) or (isinstance(plan, FormationPlan) and plan.tables is not None):
         raise ConfigError(f"scenario {scenario.name!r} is a tabulated trajectory of the triangle's shape "
@@ -998,18 +1099,19 @@ def check_robot_count(scenario: Scenario, num_robots: int) -> None:
 
 
 def world_record(settings: ReactivePlanner, planner: int, n: int, circles: int, walls: int,
-                 robots: int = 3) -> Any:
+                 robots: int = 3, held: np.ndarray | None = None) -> Any:
     """The compiled step's World record: ``settings``, the planner's code, room for n
     formations (of ``robots`` robots) and their ``circles`` circles and ``walls`` walls (none
-    valid yet: counts 0), the off-line shapes NaN, the planner's state 0, the outputs fresh
-    (clearance inf, the running indexes 0). n = 0: a scenario without obstacles (zero-size
+    valid yet: counts 0), the column the planners narrow to (2R - 3,; its followers in
+    their order in ``held``, the R > 3 shape), the off-line shapes (n, 3) NaN (a row's flag:
+    deviation_S is measured), the planner's state 0, the outputs fresh (clearance inf, the
+    running indexes 0). n = 0: a scenario without obstacles (zero-size
     arrays, never read)."""
-    from formation_env.envs.kernels import World
-
+    World = _kernels().World
     s = settings
     return World(planner, s.radius, s.margin, s.region, s.offset_max, s.offset_step, s.sample_period,
                  s.samples_ahead, s.omega, s.offset_rate, s.offset_acc, s.blend_rate, s.blend_acc, s.w_blend,
-                 s.w_offset, s.w_change, np.array(COLUMN_SHAPE), np.zeros((n, circles, 3)),
+                 s.w_offset, s.w_change, column_shape(robots, held), np.zeros((n, circles, 3)),
                  np.zeros((n, walls, 4)), np.zeros((n, 2), np.int64), np.full((n, 3), np.nan),
                  np.zeros((n, STATE_SIZE)), np.full((n, robots), np.inf), np.zeros(n, dtype=bool),
                  np.full(n, np.inf), *(np.zeros(n) for _ in range(5)))

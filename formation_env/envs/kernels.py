@@ -87,7 +87,7 @@ from formation_env.obstacles.kernels import (
 )
 from formation_env.online.constants import AGENT, BLENDS, REACTIVE
 from formation_env.online.kernels import apply_change, clearance_of, reactive_plan, second_order
-from formation_env.planning.kernels import path_pose, random_plan_rows, shape_point, table_point
+from formation_env.planning.kernels import blend_point, path_pose, random_plan_rows, shape_point, table_point
 from formation_env.robot.kernels import coefficients_row, rk4_range
 from formation_env.sim.constants import PAYLOAD_THETA_INDICES as PAYLOAD_THETA
 from formation_env.sim.constants import STREAM_NOISE, STREAM_RESET
@@ -167,7 +167,8 @@ class Plans(NamedTuple):
     transition: np.ndarray  # (N,)
     tables: np.ndarray  # (U, R, 12) trajectory tables [q_des, q_des_dot] per row
     index: np.ndarray  # (N, 2) int64 [table slot (-1: analytic), its K]
-    followers: np.ndarray  # (N, 2R - 6) the followers' held places d_k [m] (R = 3: zero columns)
+    followers: np.ndarray  # (N, M + 1, 2R - 6) the followers' places d_k [m] at each shape of the
+    # schedule (times, transition: the triangle's); R = 3: zero columns
 
 
 class Control(NamedTuple):
@@ -286,7 +287,7 @@ _ARRAYS = {
              "payload_factor": ("float64", 1)},
     Plans: {"offset": ("float64", 2), "velocity": ("float64", 2), "terms": ("float64", 4),
             "times": ("float64", 2), "shapes": ("float64", 3), "transition": ("float64", 1),
-            "tables": ("float64", 3), "index": ("int64", 2), "followers": ("float64", 2)},
+            "tables": ("float64", 3), "index": ("int64", 2), "followers": ("float64", 3)},
     Control: {"kappa": ("float64", 1), "saturation": ("float64", 1), "rate_clip": ("float64", 1),
               "prev_v_d": ("float64", 3)},
     Compensation: {"theta": ("float64", 3), "bounds": ("float64", 4), "adapt": ("float64", 1),
@@ -379,7 +380,7 @@ _PARTS = (StepConfig, Robots, Plans, Control, Compensation, Signals, Outputs, Wo
 _COUNTED = {
     **{(Robots, f): (1, 2, "R") for f in ("state", "trig")},
     **{(Robots, f): (0, 1, "R") for f in ("ref_max", "delta", "coef", "a", "theta")},
-    (Plans, "followers"): (0, 1, "2R-6"),
+    (Plans, "followers"): (0, 2, "2R-6"),
     (Control, "kappa"): (None, 0, "2R"), (Control, "saturation"): (None, 0, "2R"),
     (Control, "prev_v_d"): (0, 1, "R"), (Compensation, "theta"): (0, 1, "R"),
     (Compensation, "bounds"): (0, 2, "R"),
@@ -589,8 +590,8 @@ def _measure(lo, hi, stepping, active, cfg, robots, sig, out, w):  # pragma: no 
 def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no cover - compiled
     """The planning layer at t = steps Ts (never drifts): q_des, q_des_dot from the
     formation's table (row steps exactly) or its path and shape schedule, then the
-    followers' held places (R > 3; rate 0). Returns OK or PATH_STOPPED (a path that cannot
-    continue)."""
+    followers' places (R > 3), blended on the triangle's schedule. Returns OK or
+    PATH_STOPPED (a path that cannot continue)."""
     offset, velocity, terms, times, shapes, transition, table, index, followers = plans
     amp, freq, phase = terms[0], terms[1], terms[2]
     steps, q_des, q_des_dot, dt = robots.steps, sig.q_des, sig.q_des_dot, cfg.dt
@@ -606,8 +607,8 @@ def _plan(lo, hi, stepping, active, cfg, plans, robots, sig, w):  # pragma: no c
         else:  # (branching here, not in an inline helper, is free: see table_point)
             ok, c_des, s_des = path_pose(offset, velocity, amp, freq, phase, n, t, q_des[n], q_des_dot[n])
             shape_point(times, shapes, transition, n, t, q_des[n], q_des_dot[n])
-        for j in range(followers.shape[1]):
-            q_des[n, 6 + j], q_des_dot[n, 6 + j] = followers[n, j], 0.0
+        if followers.shape[2] != 0:  # R > 3 (analytic plans only)
+            blend_point(times, followers, transition, n, t, q_des[n], q_des_dot[n], 6)
         c_out[n - lo], s_out[n - lo] = c_des, s_des
         if not ok:
             code = PATH_STOPPED
@@ -634,19 +635,32 @@ def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pra
     steps, q_des, q_des_dot, dt, in_region = robots.steps, sig.q_des, sig.q_des_dot, cfg.dt, w.region
     num = int(round(2.0 * world.offset_max / world.offset_step)) + 1 if reactive else 0
     ahead = world.samples_ahead + 1
+    per = prev_a.shape[1]
+    dev_s, base_shape = world.deviation_s, world.base_shape
+    planned = np.empty(2 * per)  # R > 3: the plan's shape before the change (deviation_S)
     work = (np.empty((num, BLENDS), np.int64), np.empty((num, BLENDS)), np.empty(num), np.empty((num, ahead)),
-            np.empty((BLENDS, ahead)), np.empty(6), np.empty(6), np.empty((1, 6)), np.empty((1, 6)))
+            np.empty((BLENDS, ahead)), np.empty(6), np.empty(6), np.empty((1, 6)), np.empty((1, 6)),
+            np.empty((per - 3, 2)), np.empty(2 * per - 6), np.empty(2 * per - 6))
     for n in range(lo, hi):
         in_region[n - lo] = False
         if not (stepping or active[n]) or (counts[n, 0] + counts[n, 1] == 0 and not agent):
             continue
         circ, seg = circles[n, :counts[n, 0]], segments[n, :counts[n, 1]]
         in_region[n - lo] = nearest_obstacle(q_des[n, 0], q_des[n, 1], circ, seg)[0] < region
+        measured = stepping and per > 3 and base_shape[n, 0] == base_shape[n, 0]
+        if measured:
+            for j in range(3, 2 * per):
+                planned[j] = q_des[n, j]
         if agent:  # the planning layer: the robots' mean action sets the targets
             st = state[n]
             if stepping:
-                o_t = (prev_a[n, 0, 0] + prev_a[n, 1, 0] + prev_a[n, 2, 0]) / 3.0 * offset_max
-                l_t = min(max((prev_a[n, 0, 1] + prev_a[n, 1, 1] + prev_a[n, 2, 1]) / 3.0, 0.0), 1.0)
+                o_sum = prev_a[n, 0, 0] + prev_a[n, 1, 0] + prev_a[n, 2, 0]
+                l_sum = prev_a[n, 0, 1] + prev_a[n, 1, 1] + prev_a[n, 2, 1]
+                for i in range(3, per):  # (R = 3: the sums as before, to the bit)
+                    o_sum += prev_a[n, i, 0]
+                    l_sum += prev_a[n, i, 1]
+                o_t = o_sum / per * offset_max
+                l_t = min(max(l_sum / per, 0.0), 1.0)
                 st[0], st[2] = second_order(st[0], st[2], o_t, omega, offset_rate, offset_acc, dt,
                                             -offset_max, offset_max)
                 st[1], st[3] = second_order(st[1], st[3], l_t, omega, blend_rate, blend_acc, dt, 0.0, 1.0)
@@ -658,6 +672,11 @@ def _online(lo, hi, stepping, active, cfg, plans, world, robots, sig, w):  # pra
             else:
                 apply_change(q_des[n], q_des_dot[n], state[n, 0], state[n, 2], state[n, 1], state[n, 3],
                              column)
+        if measured:  # deviation_S: the references' shape, followers included, from the plan's
+            d2 = 0.0
+            for j in range(3, 2 * per):
+                d2 += (q_des[n, j] - planned[j]) ** 2
+            dev_s[n] += dt * math.sqrt(d2)
 
 
 @inline
@@ -888,10 +907,11 @@ def _reward_rows(lo, hi, cfg, robots, sig, out, world, w, per):  # pragma: no co
             # the references' change, with or without obstacles (a planning agent moves them
             # on any scenario)
             dev_p[n] += dt * abs(plan_state[n, 0])
-            if base_shape[n, 0] == base_shape[n, 0]:  # NaN: no off-line shape to compare with
+            if per == 3 and base_shape[n, 0] == base_shape[n, 0]:  # NaN: no off-line shape
                 dev_s[n] += dt * math.sqrt((q_des[n, 3] - base_shape[n, 0]) ** 2
                                            + (q_des[n, 4] - base_shape[n, 1]) ** 2
                                            + (q_des[n, 5] - base_shape[n, 2]) ** 2)
+            # (R > 3: the on-line stage adds the change from the plan's shape at each step)
             hit_out[n] = hit
             collision = collision or hit
         diverged = (not finite[n - lo]) or e_p + e_s > divergence or degen[n]
@@ -937,6 +957,17 @@ def _obstacles_after_step(n, state, circles, segments, radius, clearance, min_cl
 
 
 # ---------------------------------------------------------------------- the step
+@jit
+def all_finite(values):  # pragma: no cover - compiled
+    """True if no element of ``values`` (1-D float64) is NaN or inf: the step's action check,
+    ~0.6 us at N = 1 where ``np.isfinite(a).all()`` takes ~2 us (two ufunc calls), and no
+    (N, R, 2) temporary at large N."""
+    for x in values:
+        if not math.isfinite(x):
+            return False
+    return True
+
+
 @jit(nogil=True)  # num_threads > 1 runs it on several threads at once
 def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations,

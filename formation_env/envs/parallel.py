@@ -60,14 +60,15 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
     ## R robots
     ``num_robots=R`` (R >= 3; agents ``robot_0`` ... ``robot_{R-1}``): robots 1-3 are the
     paper's triangle, robot k >= 4 holds its place d_k in the triangle's frame
-    (``formation_shape``, default the regular polygon of 1 m sides, R2 and R3 a third of the
-    way round; q has 2R entries). Each
+    (``formation_shape``: one shape held, default the regular polygon of 1 m sides, R2 and R3
+    a third of the way round, or a schedule of shapes; q has 2R entries). Each
     agent's observation keeps the layout and size above whatever R: entries 0-11 are the
     triangle's (the formation's pose and shape), 12-13 the agent's own position error
     (a follower's: to its place), 18-20 the one-hot of R1-R3, all 0 for a follower. e_S in
     the reward includes the followers' d_k errors; any two robots closer than
-    ``collision_distance`` end the episode. Not for R > 3: obstacle scenarios, the
-    ``planning`` layer, tabulated trajectories (ConfigError).
+    ``collision_distance`` end the episode. Obstacle scenarios and the ``planning`` layer run
+    at any R (the on-line planners blend every robot's place towards an R-robot column);
+    not for R > 3: tabulated trajectories, ``online_planner="scheduled"`` (ConfigError).
 
     ## Rewards
     Per agent i and step of Ts = 0.1 s:

@@ -21,10 +21,11 @@ def warmup() -> float:
     baselines' own are compiled by ``reproduce``). Returns the seconds it took (~0.5 s when cached)."""
     from formation_env import geometry
     from formation_env.compensation.compensators import CompensatorGains, regressor
+    from formation_env.control.law import robot_velocities
     from formation_env.envs.core import ACTION_LAYERS, FormationCore
     from formation_env.envs.scenarios import Scenario
     from formation_env.obstacles import Obstacles
-    from formation_env.planning import make_plan, waypoint_trajectory
+    from formation_env.planning import ClusterPlan, make_plan, waypoint_trajectory
     from formation_env.sim import rng
     from formation_env.sim.simulator import BatchSimulator
 
@@ -40,6 +41,10 @@ def warmup() -> float:
     robots = FormationCore(2, scenario="test_robots")  # robot sets: their own episode starts
     robots.reset(seed=0)
     robots.reset(indices=[1])
+    cluster = FormationCore(2, scenario="train", num_robots=4)  # R > 3: the followers' numpy blend
+    cluster.reset(seed=0)
+    cluster.step(np.zeros((2, 4, 2)))
+    cluster.reset(indices=[1])
     plan = make_plan("paper")  # the numpy APIs have batch kernels of their own
     q = plan(0.0)[0]
     plan.path.evaluate(0.0)
@@ -47,6 +52,9 @@ def warmup() -> float:
     geometry.forward(x)
     geometry.jacobian(x)
     geometry.inverse_jacobian(q)
+    shape4 = geometry.regular_polygon(4, 1.0)
+    q4 = ClusterPlan.constant(plan, shape4)(0.0)[0]  # the R-robot plan and its eq. 6 -> eq. 2 chain
+    robot_velocities(q4, np.zeros_like(q4), np.zeros((1, 4)), np.full(4, 0.2))
     sim = BatchSimulator(1)
     sim.reset(np.column_stack([x.reshape(3, 2), np.zeros(3)]))
     sim.step(np.zeros((1, 3, 2)))

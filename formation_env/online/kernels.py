@@ -18,10 +18,10 @@ from __future__ import annotations
 import math
 
 from formation_env._jit import inline
-from formation_env.geometry.kernels import inverse_cs
+from formation_env.geometry.kernels import follower_point, inverse_cs
 from formation_env.obstacles.kernels import nearest_obstacle
 from formation_env.online.constants import BLENDS
-from formation_env.planning.kernels import path_pose, shape_point, table_point
+from formation_env.planning.kernels import blend_point, path_pose, shape_point, table_point
 
 
 @inline
@@ -114,14 +114,21 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
         circles, segments: formation n's obstacles (views of its valid rows).
         p: (offset_max, offset_step, sample_period, samples_ahead, margin, radius, omega,
             offset_rate, offset_acc, blend_rate, blend_acc, w_blend, w_offset, w_change).
-        column: (3,) the column shape [pF, qF, betaF].
+        column: (2R - 3,) the column shape [pF, qF, betaF, d_4, ..., d_R]
+            (:func:`formation_env.online.planners.column_shape`).
         work: (fail (K, BLENDS) int64, worst (K, BLENDS), offsets (K,), o_pred (K, J + 1),
-            l_pred (BLENDS, J + 1), sq, sqd (6,), row, row_dot (1, 6)) scratch, K offsets,
-            J = samples_ahead.
+            l_pred (BLENDS, J + 1), sq, sqd (6,), row, row_dot (1, 6), fx (R - 3, 2), hf,
+            hfd (2R - 6,)) scratch, K offsets, J = samples_ahead.
+
+    R > 3: the followers' places are checked too, their d_k (the plan's at the sample time,
+    ``plan[8]`` on the triangle's schedule) blended towards the column's with the
+    triangle's shape.
     """
     (offset_max, offset_step, period, ahead, margin, radius, omega, offset_rate, offset_acc, blend_rate,
      blend_acc, w_blend, w_offset, w_change) = p
-    fail, worst, offsets, o_pred, l_pred, sq, sqd, row, row_dot = work
+    fail, worst, offsets, o_pred, l_pred, sq, sqd, row, row_dot, fx, hf, hfd = work
+    followers = plan[8]  # (N, M + 1, 2R - 6) the followers' d_k at each shape
+    nf = followers.shape[2] // 2
     num = offsets.shape[0]
     per = max(int(round(period / dt)), 1)  # filter steps per sample
     for k in range(num):
@@ -144,10 +151,16 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
                 lam, r = second_order(lam, r, m / (BLENDS - 1), omega, blend_rate, blend_acc, dt, 0.0, 1.0)
             l_pred[m, j] = lam
     reach = max(column[0], column[1])
+    for f in range(nf):  # a follower as far from the centroid as its d_k, planned or in the column
+        reach = max(reach, math.hypot(column[3 + 2 * f], column[4 + 2 * f]))
+        for m in range(followers.shape[1]):
+            reach = max(reach, math.hypot(followers[n, m, 2 * f], followers[n, m, 2 * f + 1]))
     for j in range(1, ahead + 1):
         c, s = plan_sample(plan[0], plan[1], plan[2][0], plan[2][1], plan[2][2], plan[3], plan[4], plan[5],
                            plan[6], plan[7], n, t + j * per * dt, dt, sq, sqd, row, row_dot)
         lx, ly = -c, s  # left of the path direction (sin psi, cos psi)
+        if nf != 0:  # the followers' planned d_k at the sample
+            blend_point(plan[3], followers, plan[5], n, t + j * per * dt, hf, hfd, 0)
         d0 = nearest_obstacle(sq[0], sq[1], circles, segments)[0]
         if d0 > offset_max + max(reach, sq[3], sq[4]) + radius + margin:
             continue  # nothing any candidate could touch at this sample
@@ -155,6 +168,10 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
             lam = l_pred[m, j]
             x = inverse_cs(sq[0], sq[1], c, s, (1.0 - lam) * sq[3] + lam * column[0],
                            (1.0 - lam) * sq[4] + lam * column[1], (1.0 - lam) * sq[5] + lam * column[2])
+            for f in range(nf):
+                fx[f, 0], fx[f, 1] = follower_point(sq[0], sq[1], c, s,
+                                                    (1.0 - lam) * hf[2 * f] + lam * column[3 + 2 * f],
+                                                    (1.0 - lam) * hf[2 * f + 1] + lam * column[4 + 2 * f])
             for k in range(num):
                 if fail[k, m] <= j:
                     continue  # failed earlier: its horizon is known
@@ -162,6 +179,9 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
                 clr = math.inf
                 for i in range(3):
                     clr = min(clr, clearance_of(x[2 * i] + o * lx, x[2 * i + 1] + o * ly, circles, segments,
+                                                radius))
+                for f in range(nf):
+                    clr = min(clr, clearance_of(fx[f, 0] + o * lx, fx[f, 1] + o * ly, circles, segments,
                                                 radius))
                 worst[k, m] = min(worst[k, m], clr)
                 if clr < margin:
@@ -177,14 +197,15 @@ def reactive_plan(n, t, dt, plan, circles, segments, p, column, state, q, qdot, 
 
 @inline
 def apply_change(q, qdot, o, o_rate, lam, l_rate, column):  # pragma: no cover - compiled
-    """q, qdot (6,) of the plan -> the changed references (the module docstring's formulas):
+    """q, qdot (2R,) of the plan -> the changed references (the module docstring's formulas):
     the centroid shifted by o along the path's left (-cos psiFd, sin psiFd), the shape
-    blended by lam towards ``column``; rates included."""
+    (2R - 3: the triangle's, then the followers' d_k) blended by lam towards ``column``
+    (2R - 3,); rates included."""
     c, s, psi_dot = math.cos(q[2]), math.sin(q[2]), qdot[2]
     q[0] -= o * c
     q[1] += o * s
     qdot[0] += -o_rate * c + o * s * psi_dot  # d(-cos psi)/dt = sin psi psi_dot
     qdot[1] += o_rate * s + o * c * psi_dot
-    for j in range(3):
+    for j in range(column.shape[0]):  # the triangle's shape, then (R > 3) the followers' d_k
         qdot[3 + j] = (1.0 - lam) * qdot[3 + j] + l_rate * (column[j] - q[3 + j])
         q[3 + j] = (1.0 - lam) * q[3 + j] + lam * column[j]

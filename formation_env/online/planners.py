@@ -22,13 +22,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 from formation_env.errors import ConfigError
-from formation_env.obstacles.constants import ROBOT_RADIUS
+from formation_env.obstacles.constants import COLUMN_SHAPE, ROBOT_RADIUS
 from formation_env.online.constants import MAX_OFFSETS, MAX_SAMPLES, NO_PLANNER, REACTIVE
 from formation_env.registry import Registry
 from formation_env.validation import config_int, config_real
 
-__all__ = ["ONLINE_PLANNERS", "OnlinePlanner", "ReactivePlanner"]
+__all__ = ["ONLINE_PLANNERS", "OnlinePlanner", "ReactivePlanner", "column_shape"]
 
 
 @dataclass(frozen=True)
@@ -115,3 +117,48 @@ class ReactivePlanner:
         if not 1 <= self.samples_ahead <= MAX_SAMPLES:
             raise ConfigError(f"ReactivePlanner: samples_ahead must be in 1..{MAX_SAMPLES}, got "
                               f"{self.samples_ahead}")
+
+
+
+
+
+def column_shape(num_robots: int, held: np.ndarray | None = None) -> np.ndarray:
+    """The column the on-line planners narrow a formation of R robots to, (2R - 3,) =
+    [pF, qF, betaF, d_4, ..., d_R] (the shape part of eq. 6's q for R robots,
+    :mod:`formation_env.geometry.cluster`).
+
+    R = 3: :data:`formation_env.obstacles.constants.COLUMN_SHAPE`. R > 3: a file of places
+    COLUMN_SHAPE's pF (0.6 m) apart on the axis, R2 and R3 off it by as much as in
+    COLUMN_SHAPE (0.08 m; on the axis the leading triangle would be degenerate), the others
+    on it: as narrow as the three robots' column whatever R, 0.6 m longer a robot. The robots
+    take the places in their order along the formation's axis in ``held`` (2R - 3,), the
+    shape it holds (front first, ties in index order; None: R1, R2, ... in index order), so
+    that a blend from ``held`` to the column keeps their order: with R2, R3 right behind R1
+    the followers ahead of them in a polygon crossed them (robot-robot collisions at
+    R >= 6), and a follower held ahead of R1 crossed R1. One exception: R1 stays ahead of R2
+    and R3 (the triangle's frame has R1 ahead of its centroid, eqs. 3-5; were R1 behind
+    them the column would face backwards), so a held R2 or R3 ahead of R1 falls in behind
+    it. A choice of this library: the paper names no column for more than three robots.
+    """
+    from formation_env import geometry
+
+    r = config_int(num_robots, "num_robots", low=3)
+    tri = np.array(COLUMN_SHAPE)
+    if r == 3:
+        return tri
+    # the triangle column at centroid 0, psiF = 0 faces +y (heading pi/2 - psiF)
+    side = abs(geometry.inverse(np.array([0.0, 0.0, 0.0, *tri]))[2])  # R2's lateral offset
+    if held is None:
+        order = list(range(r))
+    else:  # each robot's place along the axis in the held shape: its y at centroid 0, psiF = 0
+        lon = geometry.inverse_n(np.concatenate([np.zeros(3), np.asarray(held, dtype=np.float64)]),
+                                 check=False)[1::2]
+        order = list(np.argsort(-np.round(lon, 9), kind="stable"))  # the frontmost first
+        first = min(order.index(1), order.index(2))  # R1 ahead of R2 and R3
+        if order.index(0) > first:
+            order.remove(0)
+            order.insert(first, 0)
+    points = np.zeros((r, 2))
+    for slot, k in enumerate(order):  # k: robot index (0: R1)
+        points[k] = (-side if k == 1 else side if k == 2 else 0.0, -slot * tri[0])
+    return geometry.forward_n(points.reshape(-1), check=True)[3:]

@@ -99,17 +99,27 @@ def shape_point(times, shapes, transition, n, t, q, qdot):  # pragma: no cover -
     """S_Fd = [pFd, qFd, betaFd] into q[3:6] and its rate into qdot[3:6]: steps at the
     switch times (right-continuous, rate 0) or, with transition T > 0, quintic smoothsteps
     s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = (t - t_j) / T + 1/2 clipped to [0, 1]."""
+    blend_point(times, shapes, transition, n, t, q, qdot, 3)
+
+
+@inline
+def blend_point(times, values, transition, n, t, out, rate, start):  # pragma: no cover - compiled
+    """Any columns scheduled as :func:`shape_point` schedules the shape, for formation n at
+    t [s]: out[start + j] = values[n, 0, j] + sum_m w_m(t) (values[n, m + 1, j] -
+    values[n, m, j]) and its rate into rate[start + j], j < K, from times (N, M), values
+    (N, M + 1, K), transition (N,) [s] (the shape: K = 3, start 3; an R-robot plan's
+    followers: K = 2R - 6)."""
     width = transition[n]
     inv_width = 1.0 / width if width > 0.0 else 0.0
-    for j in range(3):
-        q[3 + j] = shapes[n, 0, j]
-        qdot[3 + j] = 0.0
+    for j in range(values.shape[2]):
+        out[start + j] = values[n, 0, j]
+        rate[start + j] = 0.0
     for m in range(times.shape[1]):
-        weight, rate = switch_weight(t - times[n, m], width, inv_width)  # -inf: padding (+inf times)
-        for j in range(3):
-            delta = shapes[n, m + 1, j] - shapes[n, m, j]
-            q[3 + j] += weight * delta
-            qdot[3 + j] += rate * delta
+        weight, r = switch_weight(t - times[n, m], width, inv_width)  # -inf: padding (+inf times)
+        for j in range(values.shape[2]):
+            delta = values[n, m + 1, j] - values[n, m, j]
+            out[start + j] += weight * delta
+            rate[start + j] += r * delta
 
 
 @inline
@@ -245,22 +255,10 @@ def shape_batch(times, shapes, transition, t, q, qdot):  # pragma: no cover
 
 @jit
 def blend_batch(times, values, transition, t, out, rate):  # pragma: no cover
-    """Any columns scheduled as :func:`shape_point` schedules the shape: out (N, K) =
-    values[:, 0] + sum_m w_m(t) (values[:, m + 1] - values[:, m]) and its rate, from
-    times (N, M), values (N, M + 1, K), transition (N,) [s], t (N,) [s] (the R-robot plan's
+    """:func:`blend_point` over a batch: out, rate (N, K) at t (N,) [s] (the R-robot plan's
     followers)."""
     for n in range(t.shape[0]):
-        width = transition[n]
-        inv_width = 1.0 / width if width > 0.0 else 0.0
-        for j in range(values.shape[2]):
-            out[n, j] = values[n, 0, j]
-            rate[n, j] = 0.0
-        for m in range(times.shape[1]):
-            weight, r = switch_weight(t[n] - times[n, m], width, inv_width)
-            for j in range(values.shape[2]):
-                delta = values[n, m + 1, j] - values[n, m, j]
-                out[n, j] += weight * delta
-                rate[n, j] += r * delta
+        blend_point(times, values, transition, n, t[n], out[n], rate[n], 0)
 
 
 @jit

@@ -271,6 +271,15 @@ class PlanTable:
         """U: trajectory tables the arrays have room for (0: no formation is tabulated)."""
         return self.arrays[6].shape[0]
 
+    def fits(self, other: FormationPlan) -> bool:
+        """True if writing ``other`` over every formation leaves the arrays equal to
+        ``PlanTable(other)``'s (as many formations, path terms and shape switches, no trajectory
+        table on either side): a full re-plan in place, the arrays' identities kept (the env
+        step's records then need no rebuild)."""
+        return (other.num_formations == self.num_formations and other.tables is None
+                and self.table_slots == 0 and other.path.num_terms == self.arrays[2].shape[3]
+                and other.shape.num_switches == self.arrays[3].shape[1])
+
     def write(self, indices: np.ndarray, other: FormationPlan) -> None:
         """Formations ``indices`` (distinct ints) now follow ``other`` (one per index)."""
         idx = np.asarray(indices)
