@@ -96,13 +96,16 @@ def vmas_navigation_steps_per_sec_samples(
     warmup_steps: int = 5,
     seed: int = 0,
     n_agents: int = 3,
+    spawn: float | None = None,
 ) -> list[float]:
     """Env-steps/s (``num_envs * steps / time``) of each timing window for VMAS navigation.
 
     ``n_agents`` (3: the formation's robots), CPU, continuous actions, batched ``num_envs``, infinite horizon
     (``max_steps=None``) and no resets, as in VMAS's own benchmarks. Random action
     tensors are made up front. ``threads`` sets ``torch.set_num_threads`` for the
-    run (restored afterwards); ``None`` leaves torch's setting alone.
+    run (restored afterwards); ``None`` leaves torch's setting alone. ``spawn``: the
+    scenario's ``world_spawning_x`` = ``world_spawning_y`` [m] (None: its default, 1: 24
+    agents and their goals do not fit there, its rejection sampling never ends).
     """
     vmas = _require("vmas", "vmas")
     import torch
@@ -118,6 +121,7 @@ def vmas_navigation_steps_per_sec_samples(
             continuous_actions=True,
             seed=seed,
             n_agents=n_agents,
+            **({} if spawn is None else {"world_spawning_x": spawn, "world_spawning_y": spawn}),
         )
         env.reset()
         pool = [env.get_random_actions() for _ in range(8)]
@@ -140,11 +144,12 @@ def vmas_navigation_steps_per_sec_samples(
 
 def vmas_navigation_steps_per_sec(
     num_envs: int = 4096, seconds: float = 3.0, threads: int | None = 1, repeats: int = 5,
-    n_agents: int = 3,
+    n_agents: int = 3, spawn: float | None = None,
 ) -> float:
     """Median env-steps/s for VMAS navigation (see the ``_samples`` variant)."""
     return statistics.median(
-        vmas_navigation_steps_per_sec_samples(num_envs, seconds, threads, repeats, n_agents=n_agents)
+        vmas_navigation_steps_per_sec_samples(num_envs, seconds, threads, repeats, n_agents=n_agents,
+                                              spawn=spawn)
     )
 
 

@@ -27,7 +27,7 @@ def ab(layer: str, n: int, windows: int, steps: int = 60) -> tuple[float, float,
     core = venv.core
     compiled = core._restart_compiled
     use = [False]
-    core._restart_compiled = lambda idx: use[0] and compiled(idx)
+    core._restart_compiled = lambda idx, full=False: use[0] and compiled(idx, full)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, (3 * n, 2)).astype(np.float32) for _ in range(8)]
     for flag in (False, True):  # warm both paths up (compilation, caches)

@@ -10,6 +10,12 @@ front and one thread; VMAS ``navigation`` with ``n_agents=R`` (CPU, 1 torch thre
 resets) at the same N and at N = 1, measured in the same run. Also robot-steps/s (env-steps
 x R), the figure that says what the cost per robot does as R grows. Peers: ``pip install -e
 ".[bench]"``. Machines are shared: quote ratios of one run (and medians over runs).
+
+VMAS navigation spawns its agents and goals in a 2 m x 2 m square by default; from R > 12
+its rejection sampling does not finish (24 agents in 4096 envs were still spawning after
+10 min), so there the square grows to keep 3 agents' density: ``world_spawning_x`` =
+``world_spawning_y`` = sqrt(R / 3) m (R = 24: 2.83 m). The step's cost is the agents' and
+lidars', not the layout's; the row says so.
 """
 
 from __future__ import annotations
@@ -49,16 +55,18 @@ def main(argv: list[str] | None = None) -> dict:
         if not args.no_peers:
             import peers
 
+            spawn = None if r <= 12 else (r / 3) ** 0.5  # (the default square cannot hold them)
             try:
-                vm1 = peers.vmas_navigation_steps_per_sec(1, args.seconds, threads=1, n_agents=r)
-                vmn = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1, n_agents=r)
+                vm1 = peers.vmas_navigation_steps_per_sec(1, args.seconds, threads=1, n_agents=r, spawn=spawn)
+                vmn = peers.vmas_navigation_steps_per_sec(args.num_envs, args.seconds, threads=1, n_agents=r,
+                                                          spawn=spawn)
             except ImportError as exc:  # the bench extras are optional
                 raise SystemExit(f"robots_throughput.py: {exc}; or run with --no-peers") from None
         for layer in args.layers:
             n1 = parallel_rate(args.seconds, layer, args.scenario, robots=r)
             nn = vec_rate(args.num_envs, args.seconds, layer, args.scenario, robots=r)
             row = {"robots": r, "layer": layer, "n1": n1, "nN": nn, "vmas_n1": vm1, "vmas_nN": vmn,
-                   "robot_steps": nn * r}
+                   "robot_steps": nn * r, "vmas_spawn": None if r <= 12 else (r / 3) ** 0.5}
             result["rows"].append(row)
             ratio1 = f"{n1 / vm1:.1f}x" if vm1 else "-"
             ration = f"{nn / vmn:.1f}x" if vmn else "-"
