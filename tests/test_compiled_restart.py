@@ -1,5 +1,6 @@
-"""The compiled partial reset (kernels.restart_random) is FormationCore.restart's numpy path
-to the bit, is used only where it applies, and changes nothing when it refuses."""
+"""The compiled partial resets (kernels.restart_random for random plans, kernels.restart_fixed
+for fixed ones) are FormationCore.restart's numpy path to the bit, are used only where they
+apply, and change nothing when they refuse."""
 
 from __future__ import annotations
 
@@ -16,11 +17,12 @@ from formation_env.planning import waypoint_trajectory
 
 
 def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, steps: int = 160,
-         switch_to: Scenario | None = None) -> dict:
+         switch_to: Scenario | None = None, **kwargs: object) -> dict:
     """n formations under fixed random actions, every finished one restarted (from step 40
-    on into ``switch_to`` if given); all the state a later step reads, and how many restarts
-    took the compiled path."""
-    core = FormationCore(n, scenario=scenario, action_layer=layer, max_cycles=37)  # truncations too
+    on into ``switch_to`` if given; n = 1: full resets); all the state a later step reads,
+    and how many restarts took the compiled path."""
+    core = FormationCore(n, scenario=scenario, action_layer=layer, max_cycles=37, **kwargs)  # truncations too
+    r = core.num_robots
     used = [0]
     own = core._restart_compiled
 
@@ -36,11 +38,11 @@ def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, step
     for k in range(steps):
         if k == 40 and switch_to is not None:
             core.scenario = switch_to  # the later auto-resets draw from it
-        core.advance(rng.uniform(-1, 1, (n, 3, 2)))
+        core.advance(rng.uniform(-1, 1, (n, r, 2)))
         done = core.outputs.terminated | core.outputs.truncated
         if done.any():
             resets += int(done.sum())
-            core.restart(indices=np.flatnonzero(done))
+            core.restart(indices=None if n == 1 else np.flatnonzero(done))
         obs.append(core.obs.copy())
     ep = core.sim._ep
     return {"obs": np.array(obs), "signals": core.signals, "state": core.sim._state.copy(),
@@ -74,6 +76,54 @@ def _same(fast: dict, slow: dict) -> None:
 @pytest.mark.parametrize("scenario", ["train", "train_robots", "test_trajectories"])
 def test_the_compiled_partial_reset_is_the_numpy_path_to_the_bit(layer: str, scenario: str) -> None:
     _same(_run(layer, scenario, True), _run(layer, scenario, False))
+
+
+@pytest.mark.parametrize(("layer", "scenario"), [
+    *((layer, "paper") for layer in ("velocity", "compensation", "residual", "planning", "control")),
+    *(("compensation", s) for s in ("test_theta", "test_payload", "test_noise", "test_robots"))])
+def test_the_compiled_fixed_plan_reset_is_the_numpy_path_to_the_bit(layer: str, scenario: str) -> None:
+    _same(_run(layer, scenario, True), _run(layer, scenario, False))
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"n": 1, "steps": 400},  # full resets (the N = 1 faces' auto-reset)
+    {"num_robots": 4, "formation_shape": {"times": [3.0], "transition": 2.0,
+                                          "shapes": [[1.0, 1.0, np.pi / 3, 0.0, -1.4],
+                                                     [0.8, 0.8, np.pi / 3, 0.0, -1.2]]}},
+    {"switch_to": SCENARIOS["paper"]},  # paper's rows padded to train's wider table
+    {"switch_to": SCENARIOS["test_payload"], "scenario": "paper"}])  # a fixed plan's row per scenario
+def test_the_fixed_plan_reset_with_full_resets_r_robots_and_switches(kwargs: dict) -> None:
+    kwargs = {"scenario": "paper", **kwargs}
+    if "switch_to" in kwargs and kwargs["scenario"] == "paper" and kwargs["switch_to"].name == "paper":
+        kwargs["scenario"] = "train"
+    scenario = kwargs.pop("scenario")
+    _same(_run("compensation", scenario, True, **kwargs), _run("compensation", scenario, False, **kwargs))
+
+
+def test_a_fixed_plan_full_reset_into_a_wider_table_takes_the_numpy_path() -> None:
+    """A full reset must leave the table PlanTable(plan) would make: with paper's rows padded
+    into train's wider table, the compiled restart refuses it (and partial resets take it)."""
+    core = FormationCore(3, scenario="train")
+    core.reset(seed=0)
+    core.scenario = "paper"
+    core.reset(indices=[0])  # numpy: the row is taken from here
+    assert core._fixed_row is not None and not core._fixed_row.exact
+    assert core._restart_compiled(np.array([1]))
+    before = core._plans.widths
+    assert not core._restart_compiled(np.arange(3), full=True)
+    core.reset()
+    assert core._plans.widths != before and core._fixed_row.exact
+    assert core._restart_compiled(np.arange(3), full=True)
+
+
+def test_a_make_plan_override_is_not_taken_for_fixed() -> None:
+    class Mine(Scenario):
+        def make_plan(self, keys, episodes, dt=0.1):  # noqa: ANN001, ANN201 - a user's subclass
+            return super().make_plan(keys, episodes, dt=dt)
+
+    core = FormationCore(2, scenario=Mine("mine", plan="paper"))
+    core.reset(seed=0)
+    assert core._fixed_row is None and not core._restart_compiled(np.array([0]))
 
 
 def test_it_pads_plans_with_fewer_switches_and_smooth_transitions() -> None:
@@ -135,18 +185,41 @@ def test_a_rejected_scenario_switch_changes_nothing() -> None:
     core.reset(indices=[1])  # and the core still resets
 
 
-def test_it_applies_to_random_plans_without_obstacles_only() -> None:
+def test_it_applies_to_analytic_plans_without_obstacles_only() -> None:
     idx = np.array([1])
     table = Scenario.from_trajectory("table", waypoint_trajectory(
         np.linspace(0.0, 20.0, 5), np.c_[np.sin(np.linspace(0.0, np.pi, 5)), np.linspace(0.0, 4.0, 5)]))
-    for scenario in ("paper", table, "corridor"):  # fixed, tabulated, obstacles
+    for scenario in (table, "corridor"):  # tabulated, obstacles
         core = FormationCore(2, scenario=scenario)
         core.reset(seed=0)
         assert core._restart_compiled(idx) is False
-    core = FormationCore(2, scenario="train")
-    core.reset(seed=0)
-    assert core._restart_compiled(np.zeros(0, np.int64)) is False
-    assert core._restart_compiled(idx) is True
+    for scenario in ("train", "paper"):  # random, fixed
+        core = FormationCore(2, scenario=scenario)
+        core.reset(seed=0)
+        assert core._restart_compiled(np.zeros(0, np.int64)) is False
+        assert core._restart_compiled(idx) is True
+
+
+def test_a_refused_fixed_restart_changes_nothing() -> None:
+    """A row of other widths (or robots) than the records' is refused before any write."""
+    core = FormationCore(3, scenario="paper")
+    core.reset(seed=2)
+    core.advance(np.zeros((3, 3, 2)))
+    offset, velocity, terms, times, shapes, transition, pose0 = core._fixed_row.arrays
+    sim = core.sim
+
+    def state() -> list[np.ndarray]:
+        ep = sim._ep
+        return [sim._state, ep.episode, ep.theta, ep.step, *core._plans.arrays, core._outputs.iae_p]
+
+    before = [a.copy() for a in state()]
+    nominal = np.broadcast_to(sim.robot.theta, (2, 3, 6)).copy()
+    for bad in ((np.zeros((3, 2, terms.shape[2] + 1)), times, pose0),
+                (terms, np.zeros(times.size + 1), pose0), (terms, times, np.zeros((4, 3)))):
+        code = K.restart_fixed(np.array([0, 2]), core._records, offset, velocity, bad[0], bad[1], shapes,
+                               transition, bad[2], sim.randomization.as_array(0.1), nominal)
+        assert code == K.NOT_RESTARTED
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(before, state(), strict=True))
 
 
 def test_a_refused_restart_changes_nothing() -> None:

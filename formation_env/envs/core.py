@@ -348,6 +348,8 @@ class FormationCore:
         self._plans: PlanTable | None = None
         # (scenario, formations, plan, start poses) of the last reset with a fixed plan
         self._fixed_start: tuple[Scenario, int, FormationPlan, np.ndarray] | None = None
+        # a fixed plan's row as the plan table holds it, for the compiled restart (_FixedRow)
+        self._fixed_row: _FixedRow | None = None
         k = _kernels()  # numba: not at import formation_env
 
         # the obstacles and the on-line planner's state (World): zero-size until a scenario
@@ -624,10 +626,14 @@ class FormationCore:
             x0 = geometry.inverse_n(q0, check=False).reshape(-1, r, 2)  # shapes checked by the plan
             heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, r))  # along the path
             pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
-            if scene is None and not scen.is_random_plan and isinstance(scen.plan, (str, FormationPlan)):
+            if scene is None and _is_fixed_plan(scen):
                 # a fixed plan (make_plan: the same immutable FormationPlan per formation, every
                 # episode) starts every episode alike: ~60 us of an N = 1 reset saved after the first
                 self._fixed_start = (scen, idx.size, new_plan, pose0)
+        row = self._fixed_row  # (a fixed plan's row is the same while the table's widths are)
+        if not (row is not None and row.scenario is scen and row.widths == self._plans.widths):
+            self._fixed_row = (_FixedRow.of(scen, self._plans, idx, new_plan, pose0)
+                               if scene is None and _is_fixed_plan(scen) else None)
         if next_episode:
             self.sim.reset(pose0, indices=idx)
         else:
@@ -642,8 +648,11 @@ class FormationCore:
         reset, exactly: the numpy path would make the table anew, unpadded). Returns False,
         with nothing changed, where it does not."""
         scen, plans = self._scenario, self._plans
-        if scen.scene is not None or not scen.is_random_plan or plans.table_slots or idx.size == 0 \
-                or self.sim.num_robots != 3:  # (the kernel places the paper's triangle)
+        if scen.scene is not None or plans.table_slots or idx.size == 0:
+            return False
+        if not scen.is_random_plan:
+            return self._restart_fixed(idx, full)
+        if self.sim.num_robots != 3:  # (the kernel places the paper's triangle)
             return False
         spec = scen._random_spec
         terms, switches = plans.arrays[2].shape[3], plans.arrays[3].shape[1]
@@ -653,6 +662,30 @@ class FormationCore:
         if full and (spec.num_terms != terms or spec.num_switches != switches):
             return False
         k = _kernels()
+        rand, nominal = self._next_nominal(idx)
+        family = np.empty(idx.size, np.int64)
+        done = k.restart_random(idx, self._records, spec.draw_lanes, spec.draw_step, spec.num_terms,
+                                spec.num_switches, spec.codes, spec.constants, spec.transition, rand,
+                                nominal, family)
+        return done == k.RESTARTED and self._restarted(idx, spec.family_names[family])
+
+    def _restart_fixed(self, idx: np.ndarray, full: bool) -> bool:
+        """:meth:`_restart_compiled` for a fixed plan (:func:`formation_env.envs.kernels.restart_fixed`):
+        where the last numpy reset of this scenario left its row (_FixedRow) and the plan table
+        still has its widths (for a ``full`` reset, the plan's own: the numpy path would
+        make the table anew)."""
+        row, plans = self._fixed_row, self._plans
+        if row is None or row.scenario is not self._scenario or (full and not row.exact) \
+                or row.widths != plans.widths:
+            return False
+        k = _kernels()
+        rand, nominal = self._next_nominal(idx)
+        done = k.restart_fixed(idx, self._records, *row.arrays, rand, nominal)
+        return done == k.RESTARTED and self._restarted(idx, row.family)
+
+    def _next_nominal(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled restarts' randomization array and the next episodes' nominal theta
+        (m, R, 6) (a robot set's, drawn from the counters, or the robot's), the records synced."""
         sim = self.sim
         ep, rand = sim._ep, sim.randomization
         if rand.robot_sets:  # the robots of the next episodes (drawn from their counters)
@@ -660,16 +693,15 @@ class FormationCore:
         else:
             nominal = np.broadcast_to(sim.robot.theta, (idx.size, *sim.robot.theta.shape[-2:]))
         self._sync_records()
-        family = np.empty(idx.size, np.int64)
-        done = k.restart_random(idx, self._records, spec.draw_lanes, spec.draw_step, spec.num_terms,
-                                spec.num_switches, spec.codes, spec.constants, spec.transition,
-                                rand.as_array(sim.dt), np.array(nominal, dtype=np.float64, order="C"),
-                                family)  # (a writeable copy: one compiled signature)
-        if done != k.RESTARTED:
-            return False
-        plans.family[idx] = spec.family_names[family]
-        plans._plan = None
-        sim._events_pending = bool(np.any(ep.payload_at >= 0))
+        # (a writeable copy: one compiled signature)
+        return rand.as_array(sim.dt), np.array(nominal, dtype=np.float64, order="C")
+
+    def _restarted(self, idx: np.ndarray, family: Any) -> bool:
+        """The Python side of a compiled restart of formations idx: their plans' family
+        names, the plan table's cached plan dropped, the simulator's payload flag."""
+        self._plans.family[idx] = family
+        self._plans._plan = None
+        self.sim._events_pending = bool(np.any(self.sim._ep.payload_at >= 0))
         return True
 
     def _reset_world(self, idx: np.ndarray, scene: Any, full: bool) -> None:
@@ -1012,6 +1044,46 @@ _RUNNING_INDEXES = ("iae_p", "iae_s", "itae_p", "itae_s", "sse_p", "sse_s", "eff
 #: the World's (min_clearance starts at inf, the others at 0)
 _WORLD_INDEXES = ("min_clearance", "deviation_p", "deviation_s", "region_time", "iae_p_region",
                   "iae_s_region")
+
+
+def _is_fixed_plan(scenario: Scenario) -> bool:
+    """True if ``scenario``'s make_plan gives every formation, every episode, the same immutable
+    analytic FormationPlan (a named or given plan, Scenario's own make_plan; no obstacles
+    checked by the caller)."""
+    return (not scenario.is_random_plan and isinstance(scenario.plan, (str, FormationPlan))
+            and type(scenario).make_plan is Scenario.make_plan)
+
+
+@dataclass(frozen=True)
+class _FixedRow:
+    """A fixed plan's row as the plan table holds it after a numpy reset (padded to its
+    widths) and its robots' nominal start pose (R, 3): what
+    :func:`formation_env.envs.kernels.restart_fixed` writes for the next resets of
+    ``scenario``. exact: the widths are the plan's own (a full reset may use it)."""
+
+    scenario: Scenario
+    arrays: tuple[Any, ...]  # offset (2,), velocity (2,), terms (3, 2, K), times, shapes, transition, pose0
+    widths: tuple[int, int]  # (K path terms, M shape switches)
+    family: Any
+    exact: bool
+
+    @classmethod
+    def of(cls, scenario: Scenario, plans: PlanTable, idx: np.ndarray, plan: FormationPlan,
+           pose0: np.ndarray) -> _FixedRow | None:
+        """The row of formations idx just written with ``plan`` (None if the rows or start
+        poses differ between formations, or the plan has a trajectory table: no template)."""
+        if plan.tables is not None or plans.table_slots or idx.size == 0:
+            return None
+        offset, velocity, terms, times, shapes, transition = plans.arrays[:6]
+        rows = (offset[idx], velocity[idx], np.moveaxis(terms[:, idx], 1, 0), times[idx], shapes[idx],
+                transition[idx], pose0)  # formations first
+        if not all((a == a[:1]).all() for a in rows):
+            return None
+        first = [np.array(a[0]) for a in rows]
+        widths = plans.widths
+        exact = widths == (plan.path.num_terms, plan.shape.num_switches)
+        arrays = (*first[:5], float(first[5]), np.ascontiguousarray(first[6], dtype=np.float64))
+        return cls(scenario, arrays, widths, plans.family[idx[0]], exact)
 
 
 @dataclass(frozen=True)

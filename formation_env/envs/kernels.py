@@ -1042,7 +1042,7 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
         rand: Randomization.as_array(dt). nominal: (m, 3, 6) the robots' nominal theta.
         family: (m,) int64 output, the drawn family (index into the spec's families).
     """
-    robots, plans, out, sig = records.robots, records.plans, records.outputs, records.signals
+    robots = records.robots
     if robots.state.shape[2] != 3:  # it places the paper's triangle (the caller checks too)
         return NOT_RESTARTED
     seeds, episodes = robots.seeds, robots.episodes
@@ -1069,14 +1069,64 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
         heading = math.pi / 2.0 - q0[j, 2]  # along the path
         for i in range(3):
             pose0[j, i, 0], pose0[j, i, 1], pose0[j, i, 2] = x[2 * i], x[2 * i + 1], heading
-    # ---- checked: now write
-    delta = robots.delta
+    restart_rows(idx, records, offset, velocity, amp, freq, phase, terms, times, shapes, switches,
+                 np.full(m, width), pose0, rand, nominal)
+    return RESTARTED
+
+
+@jit
+def restart_fixed(idx, records, offset, velocity, path_terms, times, shapes, transition, pose0, rand,
+                  nominal):  # pragma: no cover - compiled
+    """A partial reset of formations ``idx`` (distinct) to a fixed plan (every formation and
+    episode the same analytic plan: ``paper``, the test scenarios without random paths) in
+    one call: the plan's row as the plan table holds it, already padded to its widths
+    (offset, velocity (2,), path_terms (3, 2, K), times (M,), shapes (M + 1, 3),
+    transition [s]), the robots' nominal start pose0 (R, 3) (K^-1 of q_des(0) along the path
+    heading, the same for every formation), the simulator's episode start, the running
+    indexes and last actions zeroed: what FormationCore.restart's numpy path writes for
+    these resets (~20 small numpy calls), the same numbers to the bit (tested against it).
+
+    Returns NOT_RESTARTED with nothing written if the row's widths or robots do not fit
+    the records (the caller then takes the numpy path). rand, nominal as restart_random's.
+    """
+    robots, plans = records.robots, records.plans
+    k_all, m_all = plans[2].shape[3], plans[3].shape[1]
+    if path_terms.shape[2] != k_all or times.shape[0] != m_all or pose0.shape[0] != robots.state.shape[2]:
+        return NOT_RESTARTED
+    m = idx.shape[0]
+    r = pose0.shape[0]
+    offset_m, velocity_m = np.empty((m, 2)), np.empty((m, 2))
+    amp, freq, phase = np.empty((m, 2, k_all)), np.empty((m, 2, k_all)), np.empty((m, 2, k_all))
+    times_m, shapes_m = np.empty((m, m_all)), np.empty((m, m_all + 1, 3))
+    pose_m = np.empty((m, r, 3))
+    for j in range(m):
+        offset_m[j], velocity_m[j] = offset, velocity
+        amp[j], freq[j], phase[j] = path_terms[0], path_terms[1], path_terms[2]
+        times_m[j], shapes_m[j], pose_m[j] = times, shapes, pose0
+    restart_rows(idx, records, offset_m, velocity_m, amp, freq, phase, k_all, times_m, shapes_m, m_all,
+                 np.full(m, transition), pose_m, rand, nominal)
+    return RESTARTED
+
+
+@jit
+def restart_rows(idx, records, offset, velocity, amp, freq, phase, terms, times, shapes, switches,
+                 transition, pose0, rand, nominal):  # pragma: no cover - compiled
+    """The writes of a partial reset of formations ``idx`` whose next episodes start at pose0
+    (m, R, 3) and follow the plan rows (offset, velocity (m, 2), amp, freq, phase (m, 2,
+    terms), times (m, switches), shapes (m, switches + 1, 3), transition (m,) [s]): the
+    episode counters and Delta, the simulator's episode start
+    (:func:`formation_env.sim.kernels.start_episodes`), the plan rows written padded as
+    PlanTable.write pads them (zero-amplitude terms, +inf switches repeating the last
+    shape), the trajectory-table index, running indexes and last actions zeroed."""
+    robots, plans, out, sig = records.robots, records.plans, records.outputs, records.signals
+    seeds, episodes, delta = robots.seeds, robots.episodes, robots.delta
+    m, r = idx.shape[0], pose0.shape[1]
     for j in range(m):
         n = idx[j]
         episodes[n] += np.uint64(1)
-        for i in range(3):
+        for i in range(r):
             delta[n, i, 0], delta[n, i, 1] = 0.0, 0.0
-    start_episodes(idx, seeds, episodes, pose0, np.zeros((m, 3, 2)), nominal, rand, robots.state,
+    start_episodes(idx, seeds, episodes, pose0, np.zeros((m, r, 2)), nominal, rand, robots.state,
                    robots.theta, robots.payload_at, robots.payload_factor, robots.coef, robots.steps)
     p_offset, p_velocity, p_terms, p_times, p_shapes, p_transition, _, index, _ = plans
     k_all, m_all = p_terms.shape[3], p_times.shape[1]
@@ -1095,10 +1145,9 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
         for s in range(m_all + 1):
             for c in range(3):
                 p_shapes[n, s, c] = shapes[j, min(s, switches), c]
-        p_transition[n] = width
+        p_transition[n] = transition[j]
         index[n, 0], index[n, 1] = -1, 0
         out.iae_p[n] = out.iae_s[n] = out.itae_p[n] = out.itae_s[n] = 0.0
         out.sse_p[n] = out.sse_s[n] = out.effort[n] = 0.0
-        for i in range(3):
+        for i in range(r):
             prev_a[n, i, 0], prev_a[n, i, 1] = 0.0, 0.0
-    return RESTARTED

@@ -271,6 +271,11 @@ class PlanTable:
         """U: trajectory tables the arrays have room for (0: no formation is tabulated)."""
         return self.arrays[6].shape[0]
 
+    @property
+    def widths(self) -> tuple[int, int]:
+        """(path terms K, shape switches M) the arrays hold per formation (padded)."""
+        return self.arrays[2].shape[3], self.arrays[3].shape[1]
+
     def fits(self, other: FormationPlan) -> bool:
         """True if writing ``other`` over every formation leaves the arrays equal to
         ``PlanTable(other)``'s (as many formations, path terms and shape switches, no trajectory
