@@ -128,6 +128,15 @@ def test_infos_carry_the_constraints_on_every_face():
     venv.reset()
     _, _, _, vinfos = venv.step(np.zeros((6, 2), np.float32))
     assert [i["constraint_values"].shape for i in vinfos] == [(1,)] * 6
+    for scenario, extra in (("gap", {"constraint_values", "constraint_violation"}), ("paper", set())):
+        ended = make_vec_env(2, scenario=scenario, action_layer="residual", max_cycles=2)
+        ended.seed(1)
+        ended.reset()
+        ended.step(np.zeros((6, 2), np.float32))
+        _, _, dones, vinfos = ended.step(np.zeros((6, 2), np.float32))  # truncated: the terminal keys too
+        assert dones.all() and len({id(i) for i in vinfos}) == 6
+        keys = {"terminal_observation", "TimeLimit.truncated", "episode_metrics", "episode"} | extra
+        assert all(set(i) == keys for i in vinfos)
     plain = formation_env.parallel_env(scenario="paper")
     plain.reset(seed=1)
     assert plain.step({a: np.zeros(2, np.float32) for a in plain.agents})[4] == {a: {} for a in plain.agents}

@@ -137,10 +137,11 @@ class FormationVecEnv(VecEnv):
             lengths = core.steps[idx].tolist()  # steps since the reset, before restart
             elapsed = round(time.time() - self._t_start, 6)
             for j, k in enumerate(idx.tolist()):
-                for i in range(r):
-                    infos[r * k + i] = {**infos[r * k + i], "terminal_observation": final[r * j + i],
-                                        "TimeLimit.truncated": limit[j], "episode_metrics": episodes[j],
-                                        "episode": {"r": returns[j][i], "l": lengths[j], "t": elapsed}}
+                for i in range(r):  # (without constraints the slot's info is the shared {}: no merge)
+                    info = {"terminal_observation": final[r * j + i], "TimeLimit.truncated": limit[j],
+                            "episode_metrics": episodes[j],
+                            "episode": {"r": returns[j][i], "l": lengths[j], "t": elapsed}}
+                    infos[r * k + i] = info if constraints is None else {**infos[r * k + i], **info}
             core.restart(indices=idx)  # reset_infos stay the empty dicts of reset()
         self._obs = obs.reshape(self.num_envs, -1)  # the core's fresh array of this step
         return self._obs, rewards, dones, infos
