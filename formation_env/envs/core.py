@@ -350,6 +350,9 @@ class FormationCore:
         self._fixed_start: tuple[Scenario, int, FormationPlan, np.ndarray] | None = None
         # a fixed plan's row as the plan table holds it, for the compiled restart (_FixedRow)
         self._fixed_row: _FixedRow | None = None
+        # (randomization, robot, as_array(dt), the nominal theta tiled (N, R, 6), dt) for the
+        # compiled restarts (both objects are immutable), made again when one is replaced
+        self._restart_inputs: tuple[Any, ...] | None = None
         k = _kernels()  # numba: not at import formation_env
 
         # the obstacles and the on-line planner's state (World): zero-size until a scenario
@@ -688,20 +691,25 @@ class FormationCore:
         (m, R, 6) (a robot set's, drawn from the counters, or the robot's), the records synced."""
         sim = self.sim
         ep, rand = sim._ep, sim.randomization
+        self._sync_records()
+        cached = self._restart_inputs
+        if cached is None or cached[0] is not rand or cached[1] is not sim.robot or cached[4] != sim.dt:
+            # the robot's theta tiled over every formation: the first m rows are the nominal of
+            # m resets without robot sets (C-contiguous float64: one compiled signature)
+            tile = np.array(np.broadcast_to(sim.robot.theta, (self.n, *sim.robot.theta.shape[-2:])),
+                            dtype=np.float64, order="C")
+            cached = self._restart_inputs = (rand, sim.robot, rand.as_array(sim.dt), tile, sim.dt)
         if rand.robot_sets:  # the robots of the next episodes (drawn from their counters)
             nominal = rand.robot_theta(ep.seed[idx], ep.episode[idx] + np.uint64(1), sim.num_robots)
-        else:
-            nominal = np.broadcast_to(sim.robot.theta, (idx.size, *sim.robot.theta.shape[-2:]))
-        self._sync_records()
-        # (a writeable copy: one compiled signature)
-        return rand.as_array(sim.dt), np.array(nominal, dtype=np.float64, order="C")
+            return cached[2], np.array(nominal, dtype=np.float64, order="C")
+        return cached[2], cached[3][:idx.size]
 
     def _restarted(self, idx: np.ndarray, family: Any) -> bool:
         """The Python side of a compiled restart of formations idx: their plans' family
         names, the plan table's cached plan dropped, the simulator's payload flag."""
         self._plans.family[idx] = family
         self._plans._plan = None
-        self.sim._events_pending = bool(np.any(self.sim._ep.payload_at >= 0))
+        self.sim._after_start()
         return True
 
     def _reset_world(self, idx: np.ndarray, scene: Any, full: bool) -> None:

@@ -189,6 +189,16 @@ def box_muller(u, out):  # pragma: no cover - compiled
 
 # ------------------------------------------------------------------ episode starts
 @jit
+def any_pending(payload_at):  # pragma: no cover - compiled
+    """True if some formation has a payload event ahead (payload_at (N,) >= 0): the
+    simulator's flag after a reset, without numpy's temporary (N,) mask."""
+    for n in range(payload_at.shape[0]):
+        if payload_at[n] >= 0:
+            return True
+    return False
+
+
+@jit
 def start_episodes(idx, seeds, episodes, pose, vel, nominal, rand, state, theta, payload_at,
                    payload_factor, coef, steps):  # pragma: no cover - compiled
     """The randomised start of the episodes of formations ``idx`` (see BatchSimulator.reset).

@@ -282,7 +282,7 @@ class BatchSimulator:
             return np.flatnonzero(idx)
         if idx.size and idx.dtype.kind not in "iu":  # 0.5 would silently become formation 0
             raise InputError(f"indices must be integers or a boolean mask, got dtype {idx.dtype}")
-        idx = idx.astype(np.int64).reshape(-1)
+        idx = idx.astype(np.int64, copy=False).reshape(-1)  # (flatnonzero's int64: no copy)
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_formations):
             raise InputError(f"indices must lie in [0, {self.num_formations}), got {idx}")
         # increasing (np.flatnonzero's, the auto-resets' every step): distinct without a sort
@@ -358,7 +358,14 @@ class BatchSimulator:
 
         start_episodes(idx, ep.seed, ep.episode, pose, vel, nominal, r.as_array(self.dt), self._state,
                        ep.theta, ep.payload_at, ep.payload_factor, self._coef, ep.step)
-        self._events_pending = bool(np.any(ep.payload_at >= 0))
+        self._after_start()
+
+    def _after_start(self) -> None:
+        """The payload-event flag after episodes were started (here or by the env's compiled
+        restart)."""
+        from formation_env.sim.kernels import any_pending
+
+        self._events_pending = any_pending(self._ep.payload_at)
 
     @staticmethod
     def _per_formation(value: np.ndarray, shape: tuple[int, ...], m: int, name: str) -> np.ndarray:
