@@ -133,8 +133,17 @@ def test_infos_carry_the_constraints_on_every_face():
         ended.seed(1)
         ended.reset()
         ended.step(np.zeros((6, 2), np.float32))
+        seen, restart = [], ended.core.restart
+
+        def recorded(*args, indices=None, seen=seen, core=ended.core, restart=restart, **kwargs):
+            seen.append(core.episode_metrics(indices))  # the metrics before the restart zeroes them
+            return restart(*args, indices=indices, **kwargs)
+
+        ended.core.restart = recorded
         _, _, dones, vinfos = ended.step(np.zeros((6, 2), np.float32))  # truncated: the terminal keys too
         assert dones.all() and len({id(i) for i in vinfos}) == 6
+        for slot, info in enumerate(vinfos):
+            assert info["episode_metrics"] == {k: v[slot // 3] for k, v in seen[0].items()}
         keys = {"terminal_observation", "TimeLimit.truncated", "episode_metrics", "episode"} | extra
         assert all(set(i) == keys for i in vinfos)
     plain = formation_env.parallel_env(scenario="paper")

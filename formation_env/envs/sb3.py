@@ -127,9 +127,10 @@ class FormationVecEnv(VecEnv):
             idx = np.flatnonzero(done)
             final = list(obs[idx].reshape(r * idx.size, -1))  # one copy, a row view per slot
             metrics = core.episode_metrics(idx)
-            names = list(metrics)
-            columns = [v.tolist() for v in metrics.values()]
-            episodes = [dict(zip(names, row, strict=True)) for row in zip(*columns, strict=True)]
+            episodes: list[dict[str, float]] = [{} for _ in range(idx.size)]
+            for name, column in metrics.items():  # column by column: ~2x faster than dict(zip(...)) per row
+                for episode, value in zip(episodes, column.tolist(), strict=True):
+                    episode[name] = value
             limit = (trunc[idx] & ~term[idx]).tolist()
             per_robot = self._returns.reshape(-1, r)  # a view: (formation, robot)
             returns = per_robot[idx].tolist()  # the exact float32 sums, as Python floats
