@@ -20,15 +20,16 @@ def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, step
          switch_to: Scenario | None = None, **kwargs: object) -> dict:
     """n formations under fixed random actions, every finished one restarted (from step 40
     on into ``switch_to`` if given; n = 1: full resets); all the state a later step reads,
-    and how many restarts took the compiled path."""
+    and how many restarts took the compiled path (in all, and from step 40 on: "late")."""
     core = FormationCore(n, scenario=scenario, action_layer=layer, max_cycles=37, **kwargs)  # truncations too
     r = core.num_robots
-    used = [0]
+    used, late, step = [0], [0], [0]
     own = core._restart_compiled
 
     def counted(idx: np.ndarray, full: bool = False) -> bool:
         done = compiled and own(idx, full)
         used[0] += done
+        late[0] += done and step[0] >= 40
         return done
 
     core._restart_compiled = counted
@@ -36,6 +37,7 @@ def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, step
     rng = np.random.default_rng(5)
     obs, resets = [], 0
     for k in range(steps):
+        step[0] = k
         if k == 40 and switch_to is not None:
             core.scenario = switch_to  # the later auto-resets draw from it
         core.advance(rng.uniform(-1, 1, (n, r, 2)))
@@ -51,7 +53,7 @@ def _run(layer: str, scenario: str | Scenario, compiled: bool, n: int = 24, step
             "payload": (ep.payload_at.copy(), ep.payload_factor.copy()), "plans": core._plans.arrays,
             "family": core._plans.family.copy(), "plan_q": core.plan(np.full(n, 3.7))[0],
             "metrics": core.episode_metrics(), "theta_hat": core.theta_hat,
-            "resets": resets, "compiled": used[0]}
+            "resets": resets, "compiled": used[0], "late": late[0]}
 
 
 def _equal(a: object, b: object) -> bool:
@@ -68,7 +70,7 @@ def _same(fast: dict, slow: dict) -> None:
     assert fast["compiled"] > 0 and slow["compiled"] == 0
     assert fast["resets"] == slow["resets"] > 0
     for key in fast:
-        if key != "compiled":
+        if key not in ("compiled", "late"):
             assert _equal(fast[key], slow[key]), key
 
 
@@ -85,19 +87,18 @@ def test_the_compiled_fixed_plan_reset_is_the_numpy_path_to_the_bit(layer: str, 
     _same(_run(layer, scenario, True), _run(layer, scenario, False))
 
 
-@pytest.mark.parametrize("kwargs", [
-    {"n": 1, "steps": 400},  # full resets (the N = 1 faces' auto-reset)
-    {"num_robots": 4, "formation_shape": {"times": [3.0], "transition": 2.0,
-                                          "shapes": [[1.0, 1.0, np.pi / 3, 0.0, -1.4],
-                                                     [0.8, 0.8, np.pi / 3, 0.0, -1.2]]}},
-    {"switch_to": SCENARIOS["paper"]},  # paper's rows padded to train's wider table
-    {"switch_to": SCENARIOS["test_payload"], "scenario": "paper"}])  # a fixed plan's row per scenario
-def test_the_fixed_plan_reset_with_full_resets_r_robots_and_switches(kwargs: dict) -> None:
-    kwargs = {"scenario": "paper", **kwargs}
-    if "switch_to" in kwargs and kwargs["scenario"] == "paper" and kwargs["switch_to"].name == "paper":
-        kwargs["scenario"] = "train"
-    scenario = kwargs.pop("scenario")
-    _same(_run("compensation", scenario, True, **kwargs), _run("compensation", scenario, False, **kwargs))
+@pytest.mark.parametrize(("scenario", "kwargs"), [
+    ("paper", {"n": 1, "steps": 400}),  # full resets (the N = 1 faces' auto-reset)
+    ("paper", {"num_robots": 4, "formation_shape": {"times": [3.0], "transition": 2.0,
+                                                    "shapes": [[1.0, 1.0, np.pi / 3, 0.0, -1.4],
+                                                               [0.8, 0.8, np.pi / 3, 0.0, -1.2]]}}),
+    ("train", {"switch_to": SCENARIOS["paper"]}),  # paper's rows padded to train's wider table
+    ("paper", {"switch_to": SCENARIOS["test_payload"]})])  # a fixed plan's row per scenario
+def test_the_fixed_plan_reset_with_full_resets_r_robots_and_switches(scenario: str, kwargs: dict) -> None:
+    fast = _run("compensation", scenario, True, **kwargs)
+    slow = _run("compensation", scenario, False, **kwargs)
+    _same(fast, slow)
+    assert fast["late"] > 0  # (after a switch: the new scenario's fixed row, not only the first's)
 
 
 def test_a_fixed_plan_full_reset_into_a_wider_table_takes_the_numpy_path() -> None:

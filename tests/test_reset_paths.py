@@ -94,3 +94,19 @@ def test_a_fixed_plans_reused_start_is_the_plans_start() -> None:
     pose = core.sim.pose  # (N, R, 3): x, y, psi
     np.testing.assert_allclose(pose[..., :2], x0, atol=1e-12)
     np.testing.assert_allclose(pose[..., 2], np.pi / 2 - q0[:, 2:3] * np.ones((1, 3)), atol=1e-12)
+
+
+def test_reset_indices_reach_the_kernels_contiguous_and_writeable() -> None:
+    """One compiled signature for every caller's indices: strided or read-only int64 arrays
+    are copied, flatnonzero's are passed on (a view, no copy)."""
+    core = FormationCore(8, scenario="paper")
+    plain = np.flatnonzero(np.arange(8) % 2 == 0)
+    assert np.shares_memory(core.sim._indices(plain), plain)
+    frozen = plain.copy()
+    frozen.setflags(write=False)
+    for given in (np.arange(8)[::2], frozen, [0, 2, 4, 6], np.array([0, 2, 4, 6], np.int32)):
+        got = core.sim._indices(given)
+        assert got.dtype == np.int64 and got.flags.c_contiguous and got.flags.writeable
+        np.testing.assert_array_equal(got, plain)
+        assert not np.shares_memory(got, frozen)
+    assert frozen.flags.writeable is False  # the caller's array untouched

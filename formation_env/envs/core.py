@@ -406,6 +406,7 @@ class FormationCore:
         state = self.__dict__.copy()
         for key in ("_public_outputs", "_public_steps", "_records", "_sources"):
             del state[key]
+        state["_restart_inputs"] = None  # (a cache, N x R x 6: made again at the next restart)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:

@@ -1070,7 +1070,7 @@ def restart_random(idx, records, lanes, plan_step, terms, switches, codes, cst, 
         for i in range(3):
             pose0[j, i, 0], pose0[j, i, 1], pose0[j, i, 2] = x[2 * i], x[2 * i + 1], heading
     restart_rows(idx, records, offset, velocity, amp, freq, phase, terms, times, shapes, switches,
-                 np.full(m, width), pose0, rand, nominal)
+                 transition, pose0, rand, nominal)
     return RESTARTED
 
 
@@ -1086,15 +1086,17 @@ def restart_fixed(idx, records, offset, velocity, path_terms, times, shapes, tra
     indexes and last actions zeroed: what FormationCore.restart's numpy path writes for
     these resets (~20 small numpy calls), the same numbers to the bit (tested against it).
 
-    Returns NOT_RESTARTED with nothing written if the row's widths or robots do not fit
-    the records (the caller then takes the numpy path). rand, nominal as restart_random's.
+    Returns NOT_RESTARTED with nothing written if the row's widths or robots, or nominal's
+    rows, do not fit the records (the caller then takes the numpy path). rand as
+    restart_random's; nominal (>= m, R, 6): row j is formation idx[j]'s.
     """
     robots, plans = records.robots, records.plans
     k_all, m_all = plans[2].shape[3], plans[3].shape[1]
-    if path_terms.shape[2] != k_all or times.shape[0] != m_all or pose0.shape[0] != robots.state.shape[2]:
-        return NOT_RESTARTED
     m = idx.shape[0]
     r = pose0.shape[0]
+    if path_terms.shape[2] != k_all or times.shape[0] != m_all or shapes.shape[0] != m_all + 1 \
+            or r != robots.state.shape[2] or nominal.shape[0] < m or nominal.shape[1] != r:
+        return NOT_RESTARTED  # (no bounds checks in the compiled loops: refuse what does not fit)
     offset_m, velocity_m = np.empty((m, 2)), np.empty((m, 2))
     amp, freq, phase = np.empty((m, 2, k_all)), np.empty((m, 2, k_all)), np.empty((m, 2, k_all))
     times_m, shapes_m = np.empty((m, m_all)), np.empty((m, m_all + 1, 3))

@@ -282,7 +282,9 @@ class BatchSimulator:
             return np.flatnonzero(idx)
         if idx.size and idx.dtype.kind not in "iu":  # 0.5 would silently become formation 0
             raise InputError(f"indices must be integers or a boolean mask, got dtype {idx.dtype}")
-        idx = idx.astype(np.int64, copy=False).reshape(-1)  # (flatnonzero's int64: no copy)
+        # int64, C-contiguous and writeable (one compiled signature for the kernels); a copy
+        # only where needed (flatnonzero's: none)
+        idx = np.require(idx.astype(np.int64, copy=False).reshape(-1), requirements=["C", "W"])
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_formations):
             raise InputError(f"indices must lie in [0, {self.num_formations}), got {idx}")
         # increasing (np.flatnonzero's, the auto-resets' every step): distinct without a sort
