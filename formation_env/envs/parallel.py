@@ -206,7 +206,6 @@ class FormationParallelEnv(RenderMixin, ParallelEnv):
         return self._obs.reshape(-1).copy()
 
 
-
 def parallel_env(**kwargs: Any) -> FormationParallelEnv:
     """The PettingZoo ParallelEnv (see :class:`FormationParallelEnv` for the arguments)."""
     return FormationParallelEnv(**kwargs)

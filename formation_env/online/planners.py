@@ -119,9 +119,6 @@ class ReactivePlanner:
                               f"{self.samples_ahead}")
 
 
-
-
-
 def column_shape(num_robots: int, held: np.ndarray | None = None) -> np.ndarray:
     """The column the on-line planners narrow a formation of R robots to, (2R - 3,) =
     [pF, qF, betaF, d_4, ..., d_R] (the shape part of eq. 6's q for R robots,

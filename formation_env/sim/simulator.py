@@ -27,8 +27,6 @@ from formation_env.validation import as_finite_array, config_int, config_real
 __all__ = ["PAYLOAD_THETA_INDICES", "BatchSimulator", "Randomization"]
 
 
-
-
 def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
     try:
         items = tuple(value)
@@ -37,7 +35,6 @@ def _pair(value: Sequence[float], name: str, n: int) -> tuple[float, ...]:
     if len(items) != n:
         raise ConfigError(f"Randomization.{name} needs {n} finite values >= 0, got {value!r}")
     return tuple(config_real(v, f"Randomization.{name}[{i}]", low=0.0) for i, v in enumerate(items))
-
 
 
 def _robot_sets(value: object) -> tuple[tuple[str, ...], ...]:
