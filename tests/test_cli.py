@@ -657,7 +657,9 @@ def test_entry_point_sigint_during_training_exits_130_with_a_loadable_model(tmp_
     try:
         deadline = time.monotonic() + 60
         while not (tmp_path / "run" / "tb").exists():  # learn() has started
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()  # (never wait on a child that trains for 10^8 steps)
+                pytest.fail(f"learn() did not start within 60 s: {proc.communicate(timeout=60)}")
             time.sleep(0.05)
         time.sleep(0.5)
         proc.send_signal(sig)  # SIGTERM: what kill and cluster schedulers send

@@ -231,7 +231,8 @@ def test_editing_any_kernel_source_moves_the_cache(tmp_path, monkeypatch):
 #: kernels only other kernels call: inlined into their callers' cached code, so a warm cache
 #: never compiles them on their own (a cold one does)
 _CALLED_FROM_KERNELS_ONLY = {"formation_env.robot.kernels.rk4_range",
-                             "formation_env.sim.kernels._ziggurat_lane"}
+                             "formation_env.sim.kernels._ziggurat_lane",
+                             "formation_env.envs.kernels.restart_rows"}
 
 
 def kernel_dispatchers() -> dict:
