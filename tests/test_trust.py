@@ -287,11 +287,15 @@ def test_seeds_that_worked_before_keep_their_numbers(noise_method, expected, sin
 
 @pytest.mark.parametrize(("noise_method", "expected"), [
     # float64 state, v_d and measured pose sums after 20 steps, measured on 48c6bc9 (the
-    # Box-Muller default then): noise_method="box-muller" keeps them to the bit
+    # Box-Muller default then; noise_method="box-muller" kept them to the bit) until the
+    # integrator's and the paths' sin, cos became geometry.kernels.sin_cos (issue 12,
+    # 2026-12-22): the residual's sums moved in their last bits then (before: box-muller
+    # 0x1.94ed2e26f06e5p+2, 0x1.eb8300dabb663p+0, 0x1.f566a280952c8p+1; ziggurat
+    # 0x1.91756aadcd5bap+2, 0x1.c9d97185b7abcp+0, 0x1.01488afff269dp+2), the velocity's did not
     ("box-muller", {"velocity": ("0x1.2d0b6acff6ee3p+4", None, "0x1.783bf94810bcbp+3"),
-                    "residual": ("0x1.94ed2e26f06e5p+2", "0x1.eb8300dabb663p+0", "0x1.f566a280952c8p+1")}),
+                    "residual": ("0x1.94ed2e26f06e9p+2", "0x1.eb8300dabb629p+0", "0x1.f566a280952ccp+1")}),
     ("ziggurat", {"velocity": ("0x1.2d0b6acff6ee3p+4", None, "0x1.7ab520c5c6c28p+3"),
-                  "residual": ("0x1.91756aadcd5bap+2", "0x1.c9d97185b7abcp+0", "0x1.01488afff269dp+2")}),
+                  "residual": ("0x1.91756aadcd5b7p+2", "0x1.c9d97185b7aabp+0", "0x1.01488afff269ap+2")}),
 ])
 def test_float64_fingerprints_of_the_noisy_train_scenario(noise_method, expected):
     """The float32 fingerprints above cannot see a change of one ulp in float64 (it almost

@@ -36,6 +36,44 @@ def wrap(angle):  # pragma: no cover - compiled
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+#: sin_cos's polynomials on [-pi/4, pi/4]: fdlibm's (Sun, 1993; musl's __sin, __cos)
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+# x = k pi/2 + r: pi/2's first 33 bits (k * _PIO2_1 is exact for |k| < 2^20) and the rest
+_INV_PIO2 = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_1T = 1.57079632673412561417e+00, 6.07710050650619224932e-11
+_TO_INT = 1.5 / 2.220446049250313e-16  # adding and subtracting it rounds to an integer
+#: |x| [rad] up to which :func:`sin_cos` is accurate (its reduction is exact up to 2^20 pi/2)
+SIN_COS_MAX = 1.0e6
+
+
+@inline
+def sin_cos(x):  # pragma: no cover - compiled
+    """(sin x, cos x) for |x| < SIN_COS_MAX [rad], absolute error < 2.3e-16 (libm's to
+    within 1 ulp of 1; the same value as libm's for ~87 % of headings, not bit for bit).
+    No call and no branch (selects only), so a loop of them vectorises: ~7x faster than
+    libm's sin and cos for a block of headings (the integrator's first stage). NaN and
+    inf give NaN, as libm; beyond SIN_COS_MAX the caller uses libm. The bound is absolute:
+    near a zero of sin or cos (x near k pi/2) the relative error reaches ~6e-11 (pi/2's
+    tail beyond 86 bits is dropped), and sin(-0.0) is +0.0."""
+    fn = (x * _INV_PIO2 + _TO_INT) - _TO_INT  # k = round(x / (pi/2)), as a float
+    r = (x - fn * _PIO2_1) - fn * _PIO2_1T  # |r| <= pi/4 (+ rounding)
+    z = r * r
+    w = z * z
+    sin_r = r + z * r * (_S1 + z * (_S2 + z * (_S3 + z * _S4) + z * w * (_S5 + z * _S6)))
+    poly = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
+    half = 0.5 * z
+    one = 1.0 - half
+    cos_r = one + (((1.0 - one) - half) + z * poly)  # 1 - z/2 + ..., its rounding recovered
+    q = fn - 4.0 * math.floor(fn * 0.25)  # k mod 4, exactly: the quadrant
+    odd = (q == 1.0) | (q == 3.0)
+    a = cos_r if odd else sin_r
+    b = sin_r if odd else cos_r
+    return (-a if q >= 2.0 else a), (-b if (q == 1.0) | (q == 2.0) else b)
+
+
 #: |e| below this: :func:`small_angle_cos_sin` sums Taylor series (the first omitted terms
 #: are < 3e-21 relative there, far below float64's 1.1e-16)
 SMALL_ANGLE = 0.25

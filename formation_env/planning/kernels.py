@@ -19,11 +19,21 @@ from __future__ import annotations
 import math
 
 from formation_env._jit import inline, jit
-from formation_env.geometry.kernels import wrap
+from formation_env.geometry.kernels import SIN_COS_MAX, sin_cos, wrap
 from formation_env.planning.constants import CIRCLE as _CIRCLE
 from formation_env.planning.constants import LEMNISCATE as _LEMNISCATE
 from formation_env.planning.constants import LINE as _LINE
 from formation_env.planning.constants import MIN_PATH_SPEED
+
+
+@inline
+def _sin_cos(arg):  # pragma: no cover - compiled
+    """sin, cos of an angle [rad] (a path term's argument, a table's heading): geometry's
+    sin_cos (~2.5x cheaper than libm's pair here), libm's beyond its range (a path run
+    for ~10^6 s)."""
+    if abs(arg) < SIN_COS_MAX:
+        return sin_cos(arg)
+    return math.sin(arg), math.cos(arg)
 
 
 @inline
@@ -43,16 +53,14 @@ def path_point(offset, velocity, amp, freq, phase, n, t):  # pragma: no cover - 
         f0, f1 = freq[n, 0, k], freq[n, 1, k]
         s = c = 0.0
         if a0 != 0.0:
-            arg = f0 * t + phase[n, 0, k]
-            s, c = math.sin(arg), math.cos(arg)
+            s, c = _sin_cos(f0 * t + phase[n, 0, k])
             aw = a0 * f0
             px += a0 * s
             vx += aw * c
             ax -= aw * f0 * s
         if a1 != 0.0:
             if a0 == 0.0 or f0 != f1 or phase[n, 0, k] != phase[n, 1, k]:  # else: the same arg
-                arg = f1 * t + phase[n, 1, k]
-                s, c = math.sin(arg), math.cos(arg)
+                s, c = _sin_cos(f1 * t + phase[n, 1, k])
             aw = a1 * f1
             py += a1 * s
             vy += aw * c
@@ -164,7 +172,8 @@ def table_point(table, j, last, u, q, qdot, n):  # pragma: no cover - compiled
                 q[n, c] = lo + f * (wrap(hi - lo) if c == 2 else hi - lo)
                 lo, hi = table[j, i, 6 + c], table[j, i + 1, 6 + c]
                 qdot[n, c] = lo + f * (hi - lo)
-    return math.cos(q[n, 2]), math.sin(q[n, 2])
+    sn, cs = _sin_cos(q[n, 2])
+    return cs, sn
 
 
 @inline

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from formation_env._jit import inline, jit
-from formation_env.geometry.kernels import wrap
+from formation_env.geometry.kernels import SIN_COS_MAX, sin_cos, wrap
 
 #: Robots integrated side by side. RK4's four stages are a chain of dependent operations;
 #: integrating one robot at a time leaves the CPU waiting on that chain (~70 ns per robot
@@ -90,8 +90,9 @@ def rk4_inplace(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig):
 
     M = N formations x R robots, flattened; v_ref, ref_max, delta: (M, 2); coef: (M, 6);
     a: (M,); lim: (4,) [u_max, w_max, du_max, dw_max]. The heading's (cos, sin) is computed
-    once per step and carried through the stages and substeps by exact rotations; its final
-    value goes to ``trig`` (2, M) (the env step's measurement reuses it).
+    once per step (geometry's call-free :func:`~formation_env.geometry.kernels.sin_cos`, within
+    2.3e-16 of libm's) and carried through the stages and substeps by exact rotations; its
+    final value goes to ``trig`` (2, M) (the env step's measurement reuses it).
     """
     rk4_range(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig, 0, state.shape[1])
 
@@ -123,7 +124,6 @@ def rk4_range(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig, lo
             m = start + k
             X[k], Y[k], P[k] = state[0, m], state[1, m], state[2, m]
             U[k], W[k] = state[3, m], state[4, m]
-            CS[k], SN[k] = math.cos(P[k]), math.sin(P[k])
             # the servo accepts references up to ref_max only; then eq. 8:
             # H dv/dt + C v + F v + Delta = v_ref
             UR[k] = min(max(v_ref[m, 0], -ref_max[m, 0]), ref_max[m, 0]) - delta[m, 0]
@@ -131,6 +131,14 @@ def rk4_range(state, v_ref, ref_max, delta, coef, a, dt, substeps, lim, trig, lo
             for j in range(6):
                 C[j, k] = coef[m, j]
             A[k] = a[m]
+        far = False
+        for k in range(n):  # the headings' sin, cos: a loop without calls, vectorised
+            SN[k], CS[k] = sin_cos(P[k])
+            far |= not abs(P[k]) < SIN_COS_MAX
+        if far:  # (never for a wrapped heading; NaN and inf are NaN either way)
+            for k in range(n):
+                if not abs(P[k]) < SIN_COS_MAX:
+                    CS[k], SN[k] = math.cos(P[k]), math.sin(P[k])
         if exact:
             _substeps(X, Y, P, U, W, CS, SN, UR, WR, C, A, n, h, substeps, L0, L1, L2, L3, True)
         else:
