@@ -341,3 +341,19 @@ def test_a_pickled_or_copied_core_steps_like_the_original():
             np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(other.outputs.terminated, other.step(a)[2])
         assert other.steps.tolist() == [3, 3, 3]
+
+
+@pytest.mark.parametrize("layer", ["compensation", "residual"])
+@pytest.mark.parametrize(("lo", "hi"), [(2, 2), (3, 1), (6, 8)])
+def test_the_step_kernel_does_nothing_for_an_empty_range(layer, lo, hi):
+    """env_step over formations lo..hi - 1 (a thread's block) with no formation in it: no
+    error and no change (the residual's flat saturation sizes its scratch like the rest)."""
+    venv = make_vec_env(4, scenario="train", action_layer=layer)
+    venv.seed(0)
+    venv.reset()
+    core = venv.core
+    state = core.sim._state.copy()
+    frame = np.zeros_like(core._frame)
+    assert k.env_step(True, np.ones(4, bool), np.zeros((4, 3, 2)), frame, core._records, lo, hi) == 0
+    np.testing.assert_array_equal(core.sim._state, state)
+    assert not frame.any()

@@ -36,7 +36,8 @@ def saturated(e, j, gains):  # pragma: no cover - compiled
 
 @inline
 def saturation(v_d, v, gains, sat):  # pragma: no cover - compiled
-    """T(v_d - v) of eq. 9 for the R robots of a formation into sat (R, 2):
+    """T(v_d - v) of eq. 9 for the R robots of a formation into sat (R, 2) (or for any rows
+    (M, 2): the env step passes every robot of its formations in one call):
     [l_u tanh(k_u / l_u u_err), l_w tanh(k_w / l_w w_err)], gains = [k_u, k_w, l_u, l_w]
     (:func:`saturated`'s numbers: the same quotients k / l, taken once per formation, not
     per robot: the compiler cannot hoist them past the stores into sat)."""
