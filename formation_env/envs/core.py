@@ -622,6 +622,7 @@ class FormationCore:
             self._plans = PlanTable(new_plan)
         else:  # (a full reset of the same layout in place: the step's records stay valid)
             self._plans.write(idx, new_plan)
+        fixed_plan = scene is None and _is_fixed_plan(scen)  # the same plan every episode
         if fixed is None or new_plan is not fixed[2]:
             q0, _ = new_plan(0.0)
             r = self.num_robots
@@ -630,14 +631,14 @@ class FormationCore:
             x0 = geometry.inverse_n(q0, check=False).reshape(-1, r, 2)  # shapes checked by the plan
             heading = (np.pi / 2 - q0[:, 2])[:, None] * np.ones((1, r))  # along the path
             pose0 = np.concatenate([x0, heading[..., None]], axis=-1)
-            if scene is None and _is_fixed_plan(scen):
+            if fixed_plan:
                 # a fixed plan (make_plan: the same immutable FormationPlan per formation, every
                 # episode) starts every episode alike: ~60 us of an N = 1 reset saved after the first
                 self._fixed_start = (scen, idx.size, new_plan, pose0)
         row = self._fixed_row  # (a fixed plan's row is the same while the table's widths are)
         if not (row is not None and row.scenario is scen and row.widths == self._plans.widths):
             self._fixed_row = (_FixedRow.of(scen, self._plans, idx, new_plan, pose0)
-                               if scene is None and _is_fixed_plan(scen) else None)
+                               if fixed_plan else None)
         if next_episode:
             self.sim.reset(pose0, indices=idx)
         else:
