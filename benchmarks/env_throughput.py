@@ -1,6 +1,6 @@
 """Environment throughput per scenario, side by side with the peers in one run.
 
-    python benchmarks/env_throughput.py [--seconds 2] [--num-envs 4096] [--no-peers]
+    python benchmarks/env_throughput.py [--seconds 2] [--num-envs 4096] [--no-peers | --paired]
         [--scenario NAME ...] [--all-scenarios] [--layers velocity ...] [--noise-method M]
         [--num-threads T] [--json PATH]
 
@@ -18,15 +18,24 @@ runs paper, train and every test_* scenario of :data:`formation_env.envs.scenari
 formation ranges at once; default 1; VMAS keeps its one torch thread, so quote such a
 ratio as "T threads vs 1").
 The peers are measured once per run (their task does not change with our scenario) and
-every ratio is to that same-run figure. Figures are medians over several windows; the
-machine is shared, so quote ratios (and medians over runs), not absolute rates.
+every ratio is to that same-run figure. ``--paired`` instead times each of our figures
+against its peer in alternating windows (5 pairs of ``seconds / 5`` each side, the order
+swapped every pair) and quotes the median of the per-pair ratios: on a shared host whose
+load drifts over a run's minutes, the ratio then compares the two under the same load.
+Figures are medians over several windows; the machine is shared, so quote ratios (and
+medians over runs), not absolute rates.
+
+    python benchmarks/env_throughput.py --paired [--scenario NAME ...] [--all-scenarios]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -44,10 +53,10 @@ _POOL = 64  # random action sets sampled up front and cycled through, as for the
 LAYERS = ("velocity", "compensation", "residual")
 
 
-def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
-                  noise: str = DEFAULT_NOISE_METHOD, robots: int = 3) -> float:
-    """Median steps/s of one ``parallel_env`` of ``robots`` robots (auto-reset when the
-    episode ends)."""
+def parallel_stepper(layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
+                     robots: int = 3) -> tuple[Callable[[], int], Callable[[], None]]:
+    """(step, close) of one ``parallel_env`` of ``robots`` robots, auto-reset when the
+    episode ends; ``step`` returns the env-steps done (1)."""
     kwargs = {"num_robots": robots} if robots != 3 else {}  # (the default: any version)
     env = formation_env.parallel_env(action_layer=layer, scenario=scenario, noise_method=noise, **kwargs)
     env.reset(seed=0)
@@ -64,13 +73,14 @@ def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
         count += 1
         return 1
 
-    return _median_rate(step, seconds, 5)
+    return step, env.close
 
 
-def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
-             threads: int = 1, robots: int = 3) -> float:
-    """Median env-steps/s of ``make_vec_env(n)`` (SB3 auto-reset and infos included; one
-    env-step: a formation of ``robots`` robots advances Ts)."""
+def vec_stepper(n: int, layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
+                threads: int = 1, robots: int = 3) -> tuple[Callable[[], int], Callable[[], None]]:
+    """(step, close) of ``make_vec_env(n)`` (SB3 auto-reset and infos included); ``step``
+    returns the env-steps done (``n``: one env-step, a formation of ``robots`` robots
+    advancing Ts)."""
     kwargs = {"num_threads": threads} if threads != 1 else {}  # (the defaults: any version)
     if robots != 3:
         kwargs["num_robots"] = robots
@@ -87,10 +97,52 @@ def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise:
         count += 1
         return n
 
+    return step, venv.close
+
+
+def _rate(stepper: tuple[Callable[[], int], Callable[[], None]], seconds: float) -> float:
+    step, close = stepper
     try:
         return _median_rate(step, seconds, 5)
     finally:
-        venv.close()
+        close()
+
+
+def parallel_rate(seconds: float, layer: str, scenario: str = "paper",
+                  noise: str = DEFAULT_NOISE_METHOD, robots: int = 3) -> float:
+    """Median steps/s of one ``parallel_env`` (:func:`parallel_stepper`)."""
+    return _rate(parallel_stepper(layer, scenario, noise, robots), seconds)
+
+
+def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise: str = DEFAULT_NOISE_METHOD,
+             threads: int = 1, robots: int = 3) -> float:
+    """Median env-steps/s of ``make_vec_env(n)`` (:func:`vec_stepper`)."""
+    return _rate(vec_stepper(n, layer, scenario, noise, threads, robots), seconds)
+
+
+def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: float, pairs: int = 5,
+                 clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
+    """Our env and a peer timed in alternating windows of ``seconds / (2 pairs)`` each (the
+    order swapped every pair: ours-peer, peer-ours, ...), so both see the same load: the
+    medians of our rates, of the peer's and of the per-pair ratios ours / peer (the
+    figure to quote; a run's load drifting between its first and last minute moves it
+    less than a ratio to one peer figure taken at the start). ``ours``, ``peer``: called
+    repeatedly, each returning the env-steps it did; one warm-up call each first."""
+    window = seconds / (2 * pairs)
+
+    def rate(step: Callable[[], int]) -> float:
+        count, start = 0, clock()
+        while (now := clock()) - start < window or count == 0:
+            count += step()
+        return count / (now - start)
+
+    ours(), peer()
+    mine, theirs = [], []
+    for k in range(pairs):
+        for which in ((ours, peer) if k % 2 == 0 else (peer, ours)):
+            (mine if which is ours else theirs).append(rate(which))
+    return {"ours": statistics.median(mine), "peer": statistics.median(theirs),
+            "ratio": statistics.median(a / b for a, b in zip(mine, theirs, strict=True))}
 
 
 def scenario_names(args: argparse.Namespace) -> list[str]:
@@ -109,11 +161,28 @@ def _ratio(ours: float, peer: float | None) -> str:
     return f"{ours / peer:.2f}x" if peer else "-"
 
 
+def _peer_steppers(num_envs: int) -> tuple[tuple, tuple]:
+    """(mpe2, VMAS) steppers (peers.py), or SystemExit naming the missing extra."""
+    import peers
+
+    try:
+        mpe = peers.mpe2_stepper()
+        try:
+            return mpe, peers.vmas_stepper(num_envs, threads=1)
+        except BaseException:
+            mpe[1]()
+            raise
+    except ImportError as exc:  # the bench extras are optional: one line, not a traceback
+        raise SystemExit(f"env_throughput.py: {exc}; or run with --no-peers") from None
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--seconds", type=float, default=2.0, help="timing per figure [s]")
     p.add_argument("--num-envs", type=int, default=4096)
     p.add_argument("--no-peers", action="store_true")
+    p.add_argument("--paired", action="store_true",
+                   help="time each figure in windows alternating with its peer's; ratio = median per pair")
     p.add_argument("--scenario", action="append", help="scenario to time (repeatable; default paper)")
     p.add_argument("--all-scenarios", action="store_true", help="paper, train and every test_* scenario")
     p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
@@ -122,7 +191,11 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--num-threads", type=int, default=1, help="the batched env's num_threads")
     p.add_argument("--json", type=Path, help="also write the figures here")
     args = p.parse_args(argv)
+    if args.paired and args.no_peers:
+        p.error("--paired times the peers: it cannot go with --no-peers")
     names = scenario_names(args)
+    if args.paired:
+        return _main_paired(args, names)
     mpe = vmas = None
     if not args.no_peers:
         import peers
@@ -146,9 +219,52 @@ def main(argv: list[str] | None = None) -> dict:
             rows[layer] = {"n1": r1, "nN": rn}
             print(f"  {layer:<13} {r1:>9,.0f} {_ratio(r1, mpe):>8}  {rn:>11,.0f} {_ratio(rn, vmas):>8}",
                   flush=True)
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=1))
+    _write(args.json, result)
     return result
+
+
+def _main_paired(args: argparse.Namespace, names: list[str]) -> dict:
+    """--paired: every figure timed against its peer in alternating windows (paired_rates);
+    the peers are built once and kept for the run."""
+    mpe, vmas = _peer_steppers(args.num_envs)
+    result: dict = {"paired": True, "num_envs": args.num_envs, "num_threads": args.num_threads,
+                    "scenarios": {}}
+    try:
+        for name in names:
+            rows = result["scenarios"][name] = {}
+            print(f"\nscenario {name}: median steps/s, ours and the peer in alternating windows "
+                  "(ratio: median per pair)")
+            print(f"  {'layer':<13} {'N=1':>9} {'mpe2':>7} {'ratio':>7}  {f'N={args.num_envs}':>11} "
+                  f"{'VMAS':>9} {'ratio':>7}")
+            for layer in args.layers:
+                ours = parallel_stepper(layer, name, args.noise_method)
+                try:
+                    one = paired_rates(ours[0], mpe[0], 2 * args.seconds)
+                finally:
+                    ours[1]()
+                ours = vec_stepper(args.num_envs, layer, name, args.noise_method, args.num_threads)
+                try:
+                    many = paired_rates(ours[0], vmas[0], 2 * args.seconds)
+                finally:
+                    ours[1]()
+                rows[layer] = {"n1": one["ours"], "n1_peer": one["peer"], "n1_ratio": one["ratio"],
+                               "nN": many["ours"], "nN_peer": many["peer"], "nN_ratio": many["ratio"]}
+                print(f"  {layer:<13} {one['ours']:>9,.0f} {one['peer']:>7,.0f} {one['ratio']:>6.2f}x  "
+                      f"{many['ours']:>11,.0f} {many['peer']:>9,.0f} {many['ratio']:>6.2f}x", flush=True)
+    finally:
+        mpe[1]()
+        vmas[1]()
+    _write(args.json, result)
+    return result
+
+
+def _write(path: Path | None, result: dict) -> None:
+    """The figures as JSON, written whole (a temporary file renamed) or not at all."""
+    if path is None:
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(path)
 
 
 if __name__ == "__main__":

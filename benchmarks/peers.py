@@ -49,15 +49,11 @@ def _windows(step: Callable[[], int], seconds: float, repeats: int) -> list[floa
     return rates
 
 
-def mpe2_simple_spread_steps_per_sec_samples(
-    seconds: float = 3.0, repeats: int = 5, warmup_steps: int = 200, seed: int = 0
-) -> list[float]:
-    """Env-steps/s of each timing window for mpe2 ``simple_spread_v3.parallel_env()``.
-
-    Default settings (3 agents, discrete actions, max_cycles=25), a single env,
-    one step = every live agent acts once; the env is reset when all agents are done.
-    Actions come from a pool sampled up front, so sampling cost is excluded.
-    """
+def mpe2_stepper(warmup_steps: int = 200, seed: int = 0) -> tuple[Callable[[], int], Callable[[], None]]:
+    """(step, close) of one mpe2 ``simple_spread_v3.parallel_env()``: default settings (3
+    agents, discrete actions, max_cycles=25); one step = every live agent acts once, the env
+    reset when all agents are done; actions from a pool sampled up front (sampling cost
+    excluded); ``warmup_steps`` done before it returns. ``step`` returns the env-steps done (1)."""
     simple_spread_v3 = _require("mpe2.simple_spread_v3", "mpe2")
     env = simple_spread_v3.parallel_env()
     env.reset(seed=seed)
@@ -75,12 +71,20 @@ def mpe2_simple_spread_steps_per_sec_samples(
             env.reset()
         return 1
 
+    for _ in range(warmup_steps):
+        step()
+    return step, env.close
+
+
+def mpe2_simple_spread_steps_per_sec_samples(
+    seconds: float = 3.0, repeats: int = 5, warmup_steps: int = 200, seed: int = 0
+) -> list[float]:
+    """Env-steps/s of each timing window for mpe2 ``simple_spread_v3`` (:func:`mpe2_stepper`)."""
+    step, close = mpe2_stepper(warmup_steps, seed)
     try:
-        for _ in range(warmup_steps):
-            step()
         return _windows(step, seconds, repeats)
     finally:
-        env.close()
+        close()
 
 
 def mpe2_simple_spread_steps_per_sec(seconds: float = 3.0, repeats: int = 5) -> float:
@@ -88,31 +92,31 @@ def mpe2_simple_spread_steps_per_sec(seconds: float = 3.0, repeats: int = 5) -> 
     return statistics.median(mpe2_simple_spread_steps_per_sec_samples(seconds, repeats))
 
 
-def vmas_navigation_steps_per_sec_samples(
+def vmas_stepper(
     num_envs: int = 4096,
-    seconds: float = 3.0,
     threads: int | None = 1,
-    repeats: int = 5,
     warmup_steps: int = 5,
     seed: int = 0,
     n_agents: int = 3,
     spawn: float | None = None,
-) -> list[float]:
-    """Env-steps/s (``num_envs * steps / time``) of each timing window for VMAS navigation.
-
-    ``n_agents`` (3: the formation's robots), CPU, continuous actions, batched ``num_envs``, infinite horizon
-    (``max_steps=None``) and no resets, as in VMAS's own benchmarks. Random action
-    tensors are made up front. ``threads`` sets ``torch.set_num_threads`` for the
-    run (restored afterwards); ``None`` leaves torch's setting alone. ``spawn``: the
+) -> tuple[Callable[[], int], Callable[[], None]]:
+    """(step, close) of VMAS navigation: ``n_agents`` (3: the formation's robots), CPU,
+    continuous actions, batched ``num_envs``, infinite horizon (``max_steps=None``) and no
+    resets, as in VMAS's own benchmarks; random action tensors made up front; ``step``
+    returns the env-steps done (``num_envs``). ``threads`` sets ``torch.set_num_threads``
+    until ``close`` restores it (``None`` leaves torch's setting alone). ``spawn``: the
     scenario's ``world_spawning_x`` = ``world_spawning_y`` [m] (None: its default, 1: 24
-    agents and their goals do not fit there, its rejection sampling never ends).
-    """
+    agents and their goals do not fit there, its rejection sampling never ends)."""
     vmas = _require("vmas", "vmas")
     import torch
 
     old_threads = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
+
+    def close() -> None:
+        torch.set_num_threads(old_threads)
+
     try:
         env = vmas.make_env(
             scenario="navigation",
@@ -129,17 +133,37 @@ def vmas_navigation_steps_per_sec_samples(
 
         def step() -> int:
             nonlocal idx
-            # env.step may unsqueeze 1-D actions in place; ours are 2-D, so reuse is safe.
-            env.step(list(pool[idx % len(pool)]))
+            with torch.no_grad():
+                # env.step may unsqueeze 1-D actions in place; ours are 2-D, so reuse is safe.
+                env.step(list(pool[idx % len(pool)]))
             idx += 1
             return num_envs
 
-        with torch.no_grad():
-            for _ in range(warmup_steps):
-                step()
-            return _windows(step, seconds, repeats)
+        for _ in range(warmup_steps):
+            step()
+    except BaseException:
+        close()
+        raise
+    return step, close
+
+
+def vmas_navigation_steps_per_sec_samples(
+    num_envs: int = 4096,
+    seconds: float = 3.0,
+    threads: int | None = 1,
+    repeats: int = 5,
+    warmup_steps: int = 5,
+    seed: int = 0,
+    n_agents: int = 3,
+    spawn: float | None = None,
+) -> list[float]:
+    """Env-steps/s (``num_envs * steps / time``) of each timing window for VMAS navigation
+    (:func:`vmas_stepper`: its settings and arguments)."""
+    step, close = vmas_stepper(num_envs, threads, warmup_steps, seed, n_agents, spawn)
+    try:
+        return _windows(step, seconds, repeats)
     finally:
-        torch.set_num_threads(old_threads)
+        close()
 
 
 def vmas_navigation_steps_per_sec(

@@ -303,6 +303,56 @@ def test_the_benchmark_runs_a_scenario_without_peers(tmp_path, capsys):
     assert (tmp_path / "r.json").exists()
 
 
+
+class _FakeClock:
+    """A clock that only the fake steps move: each call of a step advances it by that step's
+    cost, so paired_rates' windows and rates are exact, whatever the host's load."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.log: list[str] = []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def step(self, name: str, cost_s: float, env_steps: int):
+        def run() -> int:
+            self.now += cost_s
+            self.log.append(name)
+            return env_steps
+        return run
+
+
+def test_paired_rates_alternate_windows_and_quote_the_median_ratio():
+    """Ours: 10 env-steps per 1 ms (10,000/s); the peer: 10 per 3 ms until a "load change"
+    after two pairs makes it 10 per 1 ms: per-pair ratios 3, 3, 1, 1, 1, so the quoted
+    ratio is 1 (a ratio to a peer figure taken at the start would say 3). The windows
+    alternate ours-peer, peer-ours, ... (so the log has 8 runs of one name, not 12)."""
+    bench = _bench()
+    clock = _FakeClock()
+    ours = clock.step("ours", 1e-3, 10)
+    cost = {"peer": 3e-3}
+
+    def peer() -> int:
+        clock.now += cost["peer"]
+        clock.log.append("peer")
+        if clock.log.count("peer") == 15:  # the warm-up call, then two windows of 7 calls
+            cost["peer"] = 1e-3
+        return 10
+
+    out = bench.paired_rates(ours, peer, seconds=0.2, pairs=5, clock=clock)
+    assert out["ours"] == pytest.approx(10_000.0)
+    assert out["peer"] == pytest.approx(10_000.0)
+    assert out["ratio"] == pytest.approx(1.0)
+    runs = [name for i, name in enumerate(clock.log) if i == 0 or clock.log[i - 1] != name]
+    assert runs == ["ours", "peer"] * 4  # warm-ups, then o p | p o | o p | p o | o p
+
+
+def test_the_benchmark_refuses_paired_without_peers(capsys):
+    with pytest.raises(SystemExit):
+        _bench().main(["--paired", "--no-peers"])
+    assert "--paired times the peers" in capsys.readouterr().err
+
 # ------------------------------------------------------------------ the step's records
 def test_the_records_refuse_an_array_the_step_would_not_write_in_place():
     """A copy (another dtype) or another numba type (read-only, strided) would leave the core
