@@ -128,19 +128,14 @@ def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: floa
     figure to quote; a run's load drifting between its first and last minute moves it
     less than a ratio to one peer figure taken at the start). ``ours``, ``peer``: called
     repeatedly, each returning the env-steps it did; one warm-up call each first."""
+    from peers import _windows  # (no peer package needed: the window timer only)
+
     window = seconds / (2 * pairs)
-
-    def rate(step: Callable[[], int]) -> float:
-        count, start = 0, clock()
-        while (now := clock()) - start < window or count == 0:
-            count += step()
-        return count / (now - start)
-
     ours(), peer()
     mine, theirs = [], []
     for k in range(pairs):
         for which in ((ours, peer) if k % 2 == 0 else (peer, ours)):
-            (mine if which is ours else theirs).append(rate(which))
+            (mine if which is ours else theirs).append(_windows(which, window, 1, clock)[0])
     return {"ours": statistics.median(mine), "peer": statistics.median(theirs),
             "ratio": statistics.median(a / b for a, b in zip(mine, theirs, strict=True))}
 

@@ -32,17 +32,18 @@ def _require(module: str, package: str) -> Any:
         ) from exc
 
 
-def _windows(step: Callable[[], int], seconds: float, repeats: int) -> list[float]:
+def _windows(step: Callable[[], int], seconds: float, repeats: int,
+             clock: Callable[[], float] = time.perf_counter) -> list[float]:
     """Time ``repeats`` windows of ``seconds / repeats``; ``step`` returns env-steps done."""
     window = seconds / repeats
     rates: list[float] = []
     for _ in range(repeats):
         count = 0
-        start = time.perf_counter()
+        start = clock()
         end = start + window
         while True:
             count += step()
-            now = time.perf_counter()
+            now = clock()
             if now >= end:
                 break
         rates.append(count / (now - start))
