@@ -19,13 +19,17 @@ formation ranges at once; default 1; VMAS keeps its one torch thread, so quote s
 ratio as "T threads vs 1").
 The peers are measured once per run (their task does not change with our scenario) and
 every ratio is to that same-run figure. ``--paired`` instead times each of our figures
-against its peer in alternating windows (5 pairs of ``seconds / 5`` each side, the order
-swapped every pair) and quotes the median of the per-pair ratios: on a shared host whose
-load drifts over a run's minutes, the ratio then compares the two under the same load.
+against its peer in alternating windows (``--pairs K`` pairs, default 5, of ``seconds / K``
+each side, the order swapped every pair) and quotes the median of the per-pair ratios: on a
+shared host whose load drifts over a run's minutes, the ratio then compares the two under
+the same load. Beside it, the lowest and highest per-pair ratio: whatever their
+distribution, the median per-pair ratio lies between them with probability
+1 - 2 / 2^K (K = 5: 94 %; K = 7: 98 %), so a target inside that range is within the run's
+noise, neither met nor missed by it.
 Figures are medians over several windows; the machine is shared, so quote ratios (and
 medians over runs), not absolute rates.
 
-    python benchmarks/env_throughput.py --paired [--scenario NAME ...] [--all-scenarios]
+    python benchmarks/env_throughput.py --paired [--pairs 7] [--scenario NAME ...] [--all-scenarios]
 """
 
 from __future__ import annotations
@@ -126,8 +130,10 @@ def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: floa
     order swapped every pair: ours-peer, peer-ours, ...), so both see the same load: the
     medians of our rates, of the peer's and of the per-pair ratios ours / peer (the
     figure to quote; a run's load drifting between its first and last minute moves it
-    less than a ratio to one peer figure taken at the start). ``ours``, ``peer``: called
-    repeatedly, each returning the env-steps it did; one warm-up call each first."""
+    less than a ratio to one peer figure taken at the start), and the lowest and highest
+    per-pair ratio (``low``, ``high``: a distribution-free interval for the median ratio,
+    of confidence ``coverage`` = 1 - 2 / 2^pairs). ``ours``, ``peer``: called repeatedly,
+    each returning the env-steps it did; one warm-up call each first."""
     from peers import _windows  # (no peer package needed: the window timer only)
 
     window = seconds / (2 * pairs)
@@ -136,8 +142,10 @@ def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: floa
     for k in range(pairs):
         for which in ((ours, peer) if k % 2 == 0 else (peer, ours)):
             (mine if which is ours else theirs).append(_windows(which, window, 1, clock)[0])
+    ratios = [a / b for a, b in zip(mine, theirs, strict=True)]
     return {"ours": statistics.median(mine), "peer": statistics.median(theirs),
-            "ratio": statistics.median(a / b for a, b in zip(mine, theirs, strict=True))}
+            "ratio": statistics.median(ratios), "low": min(ratios), "high": max(ratios),
+            "coverage": 1.0 - 2.0 * 0.5 ** pairs}
 
 
 def scenario_names(args: argparse.Namespace) -> list[str]:
@@ -178,6 +186,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--no-peers", action="store_true")
     p.add_argument("--paired", action="store_true",
                    help="time each figure in windows alternating with its peer's; ratio = median per pair")
+    p.add_argument("--pairs", type=int, default=5,
+                   help="--paired: window pairs per figure (>= 3; the range of the per-pair ratios is "
+                   "an interval of confidence 1 - 2 / 2^pairs for the median ratio)")
     p.add_argument("--scenario", action="append", help="scenario to time (repeatable; default paper)")
     p.add_argument("--all-scenarios", action="store_true", help="paper, train and every test_* scenario")
     p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
@@ -188,6 +199,8 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     if args.paired and args.no_peers:
         p.error("--paired times the peers: it cannot go with --no-peers")
+    if args.pairs < 3:
+        p.error(f"--pairs must be >= 3 (two pairs give no interval), got {args.pairs}")
     names = scenario_names(args)
     if args.paired:
         return _main_paired(args, names)
@@ -222,35 +235,43 @@ def _main_paired(args: argparse.Namespace, names: list[str]) -> dict:
     """--paired: every figure timed against its peer in alternating windows (paired_rates);
     the peers are built once and kept for the run."""
     mpe, vmas = _peer_steppers(args.num_envs)
-    result: dict = {"paired": True, "num_envs": args.num_envs, "num_threads": args.num_threads,
-                    "scenarios": {}}
+    result: dict = {"paired": True, "pairs": args.pairs, "coverage": 1.0 - 2.0 * 0.5 ** args.pairs,
+                    "num_envs": args.num_envs, "num_threads": args.num_threads, "scenarios": {}}
     try:
         for name in names:
             rows = result["scenarios"][name] = {}
             print(f"\nscenario {name}: median steps/s, ours and the peer in alternating windows "
-                  "(ratio: median per pair)")
-            print(f"  {'layer':<13} {'N=1':>9} {'mpe2':>7} {'ratio':>7}  {f'N={args.num_envs}':>11} "
-                  f"{'VMAS':>9} {'ratio':>7}")
+                  f"(ratio: median per pair [lowest-highest of {args.pairs} pairs: "
+                  f"{100 * result['coverage']:.0f} % interval])")
+            print(f"  {'layer':<13} {'N=1':>9} {'mpe2':>7} {'ratio':>20}  {f'N={args.num_envs}':>11} "
+                  f"{'VMAS':>9} {'ratio':>20}")
             for layer in args.layers:
                 ours = parallel_stepper(layer, name, args.noise_method)
                 try:
-                    one = paired_rates(ours[0], mpe[0], 2 * args.seconds)
+                    one = paired_rates(ours[0], mpe[0], 2 * args.seconds, args.pairs)
                 finally:
                     ours[1]()
                 ours = vec_stepper(args.num_envs, layer, name, args.noise_method, args.num_threads)
                 try:
-                    many = paired_rates(ours[0], vmas[0], 2 * args.seconds)
+                    many = paired_rates(ours[0], vmas[0], 2 * args.seconds, args.pairs)
                 finally:
                     ours[1]()
                 rows[layer] = {"n1": one["ours"], "n1_peer": one["peer"], "n1_ratio": one["ratio"],
-                               "nN": many["ours"], "nN_peer": many["peer"], "nN_ratio": many["ratio"]}
-                print(f"  {layer:<13} {one['ours']:>9,.0f} {one['peer']:>7,.0f} {one['ratio']:>6.2f}x  "
-                      f"{many['ours']:>11,.0f} {many['peer']:>9,.0f} {many['ratio']:>6.2f}x", flush=True)
+                               "n1_ratio_range": [one["low"], one["high"]],
+                               "nN": many["ours"], "nN_peer": many["peer"], "nN_ratio": many["ratio"],
+                               "nN_ratio_range": [many["low"], many["high"]]}
+                print(f"  {layer:<13} {one['ours']:>9,.0f} {one['peer']:>7,.0f} {_ranged(one):>20}  "
+                      f"{many['ours']:>11,.0f} {many['peer']:>9,.0f} {_ranged(many):>20}", flush=True)
     finally:
         mpe[1]()
         vmas[1]()
     _write(args.json, result)
     return result
+
+
+def _ranged(rates: dict[str, float]) -> str:
+    """A paired ratio with its per-pair range: "10.42x [9.81-11.02]"."""
+    return f"{rates['ratio']:.2f}x [{rates['low']:.2f}-{rates['high']:.2f}]"
 
 
 def _write(path: Path | None, result: dict) -> None:

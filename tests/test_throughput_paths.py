@@ -344,6 +344,9 @@ def test_paired_rates_alternate_windows_and_quote_the_median_ratio():
     assert out["ours"] == pytest.approx(10_000.0)
     assert out["peer"] == pytest.approx(10_000.0)
     assert out["ratio"] == pytest.approx(1.0)
+    # the per-pair range (3, 3, 1, 1, 1): an interval for the median ratio of 1 - 2 / 2^5
+    assert (out["low"], out["high"]) == (pytest.approx(1.0), pytest.approx(3.0))
+    assert out["coverage"] == pytest.approx(0.9375)
     runs = [name for i, name in enumerate(clock.log) if i == 0 or clock.log[i - 1] != name]
     assert runs == ["ours", "peer"] * 4  # warm-ups, then o p | p o | o p | p o | o p
 
@@ -352,6 +355,12 @@ def test_the_benchmark_refuses_paired_without_peers(capsys):
     with pytest.raises(SystemExit):
         _bench().main(["--paired", "--no-peers"])
     assert "--paired times the peers" in capsys.readouterr().err
+
+
+def test_the_benchmark_refuses_fewer_than_three_pairs(capsys):
+    with pytest.raises(SystemExit):
+        _bench().main(["--paired", "--pairs", "2"])
+    assert "--pairs must be >= 3" in capsys.readouterr().err
 
 # ------------------------------------------------------------------ the step's records
 def test_the_records_refuse_an_array_the_step_would_not_write_in_place():
