@@ -22,10 +22,10 @@ every ratio is to that same-run figure. ``--paired`` instead times each of our f
 against its peer in alternating windows (``--pairs K`` pairs, default 5, of ``seconds / K``
 each side, the order swapped every pair) and quotes the median of the per-pair ratios: on a
 shared host whose load drifts over a run's minutes, the ratio then compares the two under
-the same load. Beside it, the lowest and highest per-pair ratio: whatever their
-distribution, the median per-pair ratio lies between them with probability
-1 - 2 / 2^K (K = 5: 94 %; K = 7: 98 %), so a target inside that range is within the run's
-noise, neither met nor missed by it.
+the same load. Beside it, the lowest and highest per-pair ratio: taking the pairs as
+independent draws (of any distribution), the median per-pair ratio lies between them with
+probability 1 - 2 / 2^K (K = 5: 94 %; K = 7: 98 %), so a target inside that range is within
+the run's noise, neither met nor missed by it.
 Figures are medians over several windows; the machine is shared, so quote ratios (and
 medians over runs), not absolute rates.
 
@@ -186,9 +186,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--no-peers", action="store_true")
     p.add_argument("--paired", action="store_true",
                    help="time each figure in windows alternating with its peer's; ratio = median per pair")
-    p.add_argument("--pairs", type=int, default=5,
-                   help="--paired: window pairs per figure (>= 3; the range of the per-pair ratios is "
-                   "an interval of confidence 1 - 2 / 2^pairs for the median ratio)")
+    p.add_argument("--pairs", type=int, default=None,
+                   help="--paired: window pairs per figure (default 5, >= 3; the range of the per-pair "
+                   "ratios is an interval of confidence 1 - 2 / 2^pairs for the median ratio)")
     p.add_argument("--scenario", action="append", help="scenario to time (repeatable; default paper)")
     p.add_argument("--all-scenarios", action="store_true", help="paper, train and every test_* scenario")
     p.add_argument("--layers", nargs="+", choices=LAYERS, default=list(LAYERS))
@@ -199,6 +199,10 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     if args.paired and args.no_peers:
         p.error("--paired times the peers: it cannot go with --no-peers")
+    if args.pairs is not None and not args.paired:
+        p.error("--pairs is for --paired (the unpaired run times each figure once)")
+    if args.pairs is None:
+        args.pairs = 5
     if args.pairs < 3:
         p.error(f"--pairs must be >= 3 (two pairs give no interval), got {args.pairs}")
     names = scenario_names(args)

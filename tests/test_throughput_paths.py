@@ -357,10 +357,13 @@ def test_the_benchmark_refuses_paired_without_peers(capsys):
     assert "--paired times the peers" in capsys.readouterr().err
 
 
-def test_the_benchmark_refuses_fewer_than_three_pairs(capsys):
+def test_the_benchmark_refuses_fewer_than_three_pairs_or_pairs_unpaired(capsys):
     with pytest.raises(SystemExit):
         _bench().main(["--paired", "--pairs", "2"])
     assert "--pairs must be >= 3" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _bench().main(["--pairs", "7", "--no-peers"])
+    assert "--pairs is for --paired" in capsys.readouterr().err
 
 # ------------------------------------------------------------------ the step's records
 def test_the_records_refuse_an_array_the_step_would_not_write_in_place():
