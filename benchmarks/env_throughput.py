@@ -124,6 +124,12 @@ def vec_rate(n: int, seconds: float, layer: str, scenario: str = "paper", noise:
     return _rate(vec_stepper(n, layer, scenario, noise, threads, robots), seconds)
 
 
+def coverage(pairs: int) -> float:
+    """The confidence of [lowest, highest] of ``pairs`` independent per-pair ratios as an
+    interval for their median: 1 - 2 / 2^pairs."""
+    return 1.0 - 2.0 * 0.5 ** pairs
+
+
 def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: float, pairs: int = 5,
                  clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
     """Our env and a peer timed in alternating windows of ``seconds / (2 pairs)`` each (the
@@ -145,7 +151,7 @@ def paired_rates(ours: Callable[[], int], peer: Callable[[], int], seconds: floa
     ratios = [a / b for a, b in zip(mine, theirs, strict=True)]
     return {"ours": statistics.median(mine), "peer": statistics.median(theirs),
             "ratio": statistics.median(ratios), "low": min(ratios), "high": max(ratios),
-            "coverage": 1.0 - 2.0 * 0.5 ** pairs}
+            "coverage": coverage(pairs)}
 
 
 def scenario_names(args: argparse.Namespace) -> list[str]:
@@ -239,7 +245,7 @@ def _main_paired(args: argparse.Namespace, names: list[str]) -> dict:
     """--paired: every figure timed against its peer in alternating windows (paired_rates);
     the peers are built once and kept for the run."""
     mpe, vmas = _peer_steppers(args.num_envs)
-    result: dict = {"paired": True, "pairs": args.pairs, "coverage": 1.0 - 2.0 * 0.5 ** args.pairs,
+    result: dict = {"paired": True, "pairs": args.pairs, "coverage": coverage(args.pairs),
                     "num_envs": args.num_envs, "num_threads": args.num_threads, "scenarios": {}}
     try:
         for name in names:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -80,14 +79,11 @@ def simulator_rate(n: int, seconds: float, repeats: int = 5) -> float:
 
 
 def _median_rate(step, seconds: float, repeats: int) -> float:
+    """Median env-steps/s over ``repeats`` windows (peers.py's window timer), after one warm-up call."""
+    from peers import _windows
+
     step()  # warm-up
-    rates = []
-    for _ in range(repeats):
-        count, start = 0, time.perf_counter()
-        while (now := time.perf_counter()) - start < seconds / repeats or count == 0:
-            count += step()
-        rates.append(count / (now - start))
-    return statistics.median(rates)
+    return statistics.median(_windows(step, seconds, repeats))
 
 
 def main() -> None:

@@ -303,7 +303,6 @@ def test_the_benchmark_runs_a_scenario_without_peers(tmp_path, capsys):
     assert (tmp_path / "r.json").exists()
 
 
-
 class _FakeClock:
     """A clock that only the fake steps move: each call of a step advances it by that step's
     cost, so paired_rates' windows and rates are exact, whatever the host's load."""
