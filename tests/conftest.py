@@ -9,6 +9,13 @@ point ``$SB3_LOGDIR`` into pytest's own temp directory instead, so a run leaves 
 import os
 
 import pytest
+from hypothesis import settings
+
+# No per-example deadline for any property test: speed targets live in benchmarks/, and on a
+# shared host one example of test_sin_cos took 275 ms against hypothesis's default 200 ms
+# (a stall, not a slow function: its rerun took 0.01 ms) and failed the suite.
+settings.register_profile("formation_env", deadline=None)
+settings.load_profile("formation_env")
 
 
 @pytest.fixture(scope="session", autouse=True)
