@@ -26,7 +26,7 @@ STAGES = ("alloc", "apply_action", "integrate", "measure", "plan", "online", "co
           "observe", "reward_done")
 
 
-@numba.njit
+@numba.njit(error_model=K.env_step.targetoptions["error_model"])  # the step kernel's own
 def _upto(S, active, action, obs, records, lo, hi):  # pragma: no cover - compiled
     cfg, robots, plans = records.config, records.robots, records.plans
     ctrl, comp, sig, out = records.control, records.compensation, records.signals, records.outputs

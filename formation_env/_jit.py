@@ -236,12 +236,21 @@ def _announce_compiling() -> None:
               f"{cache_dir()})", file=sys.stderr, flush=True)
 
 
-def jit(fn: Callable | None = None, *, nogil: bool = False) -> Callable:
+def jit(fn: Callable | None = None, *, nogil: bool = False, ieee_division: bool = False) -> Callable:
     """``numba.njit`` cached in :func:`cache_dir` (in memory if there is none); ``@jit`` or
-    ``@jit(nogil=True)`` (releases the GIL while it runs, for callers on several threads)."""
+    ``@jit(nogil=True)`` (releases the GIL while it runs, for callers on several threads).
+
+    ``ieee_division=True``: numba's ``error_model="numpy"`` (x / 0 is inf or NaN) instead of
+    Python's ZeroDivisionError, for a kernel whose every divisor is guarded or comes from
+    validated configuration (the env step). Why there: each division's zero test has a
+    raising exit, and numba's reference-count pruner cannot remove the incref/decref pair
+    of an array row passed to an inlined helper across such an exit; the step kept ~12
+    atomic refcount operations per formation, "numpy" leaves ~7 (counted with gdb) and the
+    same bits (scripts/env_fingerprint.py; tests/test_kernels_error_model.py). The numpy
+    APIs' batch kernels keep Python's model: a user's zero divisor there still raises."""
     if fn is None:
-        return lambda f: jit(f, nogil=nogil)
-    dispatcher = numba.njit(nogil=nogil)(fn)
+        return lambda f: jit(f, nogil=nogil, ieee_division=ieee_division)
+    dispatcher = numba.njit(nogil=nogil, error_model="numpy" if ieee_division else "python")(fn)
     # Not a dispatcher under NUMBA_DISABLE_JIT; a function without a source file has no stamp.
     if isinstance(dispatcher, registry.CPUDispatcher) and os.path.isfile(inspect.getfile(fn)) \
             and cache_dir() is not None:

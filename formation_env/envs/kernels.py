@@ -974,7 +974,7 @@ def all_finite(values):  # pragma: no cover - compiled
     return True
 
 
-@jit(nogil=True)  # num_threads > 1 runs it on several threads at once
+@jit(nogil=True, ieee_division=True)  # threads: num_threads > 1; IEEE division: see jit
 def env_step(stepping, active, action, obs, records, lo, hi):  # pragma: no cover - compiled
     """One env step (``stepping``) or the observation after a reset of the ``active`` formations,
     for formations lo..hi - 1 only (the others untouched).
