@@ -64,11 +64,11 @@ def test_maps_same_bits_under_both_models(inverse_map: bool) -> None:
         q = np.empty_like(x)
         G.map_batch(False, x, q)
         x = q
-    ours, theirs = np.empty_like(x), np.empty_like(x)
-    G.map_batch(inverse_map, x, ours)
-    _ieee(G.map_batch)(inverse_map, x, theirs)
-    assert np.all(np.isfinite(ours))
-    np.testing.assert_array_equal(ours.view(np.uint64), theirs.view(np.uint64))
+    shipped, ieee = np.empty_like(x), np.empty_like(x)
+    G.map_batch(inverse_map, x, shipped)
+    _ieee(G.map_batch)(inverse_map, x, ieee)
+    assert np.all(np.isfinite(shipped))
+    np.testing.assert_array_equal(shipped.view(np.uint64), ieee.view(np.uint64))
 
 
 def test_jacobian_and_velocities_same_bits_under_both_models() -> None:
@@ -79,18 +79,18 @@ def test_jacobian_and_velocities_same_bits_under_both_models() -> None:
     x = _formations(rng, 400)
     q = np.empty_like(x)
     G.map_batch(False, x, q)
-    jac, jac_py = np.empty((400, 6, 6)), np.empty((400, 6, 6))
+    jac, jac_ieee = np.empty((400, 6, 6)), np.empty((400, 6, 6))
     G.inverse_jacobian_batch(q, jac)
-    _ieee(G.inverse_jacobian_batch)(q, jac_py)
-    np.testing.assert_array_equal(jac.view(np.uint64), jac_py.view(np.uint64))
+    _ieee(G.inverse_jacobian_batch)(q, jac_ieee)
+    np.testing.assert_array_equal(jac.view(np.uint64), jac_ieee.view(np.uint64))
 
     q_dot_ref, psi = rng.normal(0, 0.3, (400, 6)), rng.uniform(-np.pi, np.pi, (400, 3))
     a = rng.uniform(0.05, 0.3, (400, 3))
-    out, out_py = np.empty((400, 3, 2)), np.empty((400, 3, 2))
+    out, out_ieee = np.empty((400, 3, 2)), np.empty((400, 3, 2))
     C.velocities_batch(q, q_dot_ref, psi, a, out)
-    _ieee(C.velocities_batch)(q, q_dot_ref, psi, a, out_py)
+    _ieee(C.velocities_batch)(q, q_dot_ref, psi, a, out_ieee)
     assert np.all(np.isfinite(out))
-    np.testing.assert_array_equal(out.view(np.uint64), out_py.view(np.uint64))
+    np.testing.assert_array_equal(out.view(np.uint64), out_ieee.view(np.uint64))
 
 
 def test_a_zero_divisor_still_raises_in_the_numpy_api() -> None:
