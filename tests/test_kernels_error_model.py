@@ -12,23 +12,20 @@ inverse maps, J^-1, eq. 2's ``/ a_i``), compiled with the "numpy" model, give th
 from __future__ import annotations
 
 import importlib
-import pkgutil
 
 import numba
 import numpy as np
 import pytest
 from numba.core.registry import CPUDispatcher
 
-import formation_env
+from formation_env import _jit
 
 
 def _kernel_modules():
-    for info in pkgutil.iter_modules(formation_env.__path__):
-        if info.ispkg:
-            try:
-                yield importlib.import_module(f"formation_env.{info.name}.kernels")
-            except ModuleNotFoundError:
-                continue
+    """Each layer's ``kernels`` module, from the project's own list of kernel sources."""
+    for path in _jit.KERNEL_SOURCES:
+        if path.name == "kernels.py":
+            yield importlib.import_module(f"formation_env.{path.parent.name}.kernels")
 
 
 def test_only_the_step_kernel_divides_the_ieee_way() -> None:
