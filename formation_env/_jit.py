@@ -244,8 +244,8 @@ def jit(fn: Callable | None = None, *, nogil: bool = False, ieee_division: bool 
     Python's ZeroDivisionError, for a kernel whose every divisor is guarded or comes from
     validated configuration (the env step). Why there: each division's zero test has a
     raising exit, and numba's reference-count pruner cannot remove the incref/decref pair
-    of an array row passed to an inlined helper across such an exit; the step kept ~12
-    atomic refcount operations per formation, "numpy" leaves ~7 (counted with gdb) and the
+    of an array row passed to an inlined helper across such an exit; the step kept ~14
+    atomic refcount operations per formation, "numpy" leaves ~8 (benchmarks/refcounts.py) and the
     same bits (scripts/env_fingerprint.py; tests/test_kernels_error_model.py). The numpy
     APIs' batch kernels keep Python's model: a user's zero divisor there still raises."""
     if fn is None:
