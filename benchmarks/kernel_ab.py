@@ -18,9 +18,9 @@ import time
 
 import numba
 import numpy as np
+from step_stages import step_args  # (benchmarks/ is on sys.path when run as a script)
 
 from formation_env.envs import kernels as K
-from formation_env.envs.sb3 import make_vec_env
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -30,13 +30,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--scenario", default="train")
     p.add_argument("--rounds", type=int, default=60)
     a = p.parse_args(argv)
-    env = make_vec_env(a.num_envs, scenario=a.scenario, action_layer=a.layer)
-    env.seed(0)
-    env.reset()
-    core = env.core
-    core._sync_records()
-    action = np.random.default_rng(0).uniform(-1, 1, (a.num_envs, 3, 2))
-    args = (True, core._everyone, action, core._frame, core._records, 0, a.num_envs)
+    args = step_args(a.num_envs, a.layer, a.scenario)
     kernels = {m: numba.njit(nogil=True, error_model=m)(K.env_step.py_func) for m in ("python", "numpy")}
     for kernel in kernels.values():
         kernel(*args)  # compile

@@ -57,15 +57,21 @@ def _upto(S, active, action, obs, records, lo, hi):  # pragma: no cover - compil
     return 0
 
 
-def stages(n: int, layer: str, scenario: str) -> list[float]:
-    """ms of each stage (STAGES' order) of one step of n formations."""
+def step_args(n: int, layer: str, scenario: str) -> tuple:
+    """``env_step``'s arguments for a step of n fresh formations with random actions (the env's
+    own records: calls move its state on)."""
     env = make_vec_env(n, scenario=scenario, action_layer=layer)
     env.seed(0)
     env.reset()
     core = env.core
     core._sync_records()
     action = np.random.default_rng(0).uniform(-1, 1, (n, 3, 2))
-    args = (core._everyone, action, core._frame, core._records, 0, n)
+    return (True, core._everyone, action, core._frame, core._records, 0, n)
+
+
+def stages(n: int, layer: str, scenario: str) -> list[float]:
+    """ms of each stage (STAGES' order) of one step of n formations."""
+    args = step_args(n, layer, scenario)[1:]
     times: dict[int, list[float]] = {s: [] for s in range(len(STAGES))}
     for s in times:
         _upto(s, *args)
